@@ -1,0 +1,1 @@
+"""The host side: command-line interface, dashboard, Python client."""

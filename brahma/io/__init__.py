@@ -1,0 +1,1 @@
+"""The driver interface (lifecycle) and its backends: simulated thesis boards, real devices."""

@@ -1,0 +1,1 @@
+"""The hand: parameters, URDF/MJCF export, kinematics, dynamics, actuators and sensors."""

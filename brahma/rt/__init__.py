@@ -1,0 +1,1 @@
+"""The real-time executive: periodic tasks, timing statistics, parameter server, taps, trace."""

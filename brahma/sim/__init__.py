@@ -1,0 +1,1 @@
+"""Integrators (fixed step and BDF), the scenario runner and metrics."""
