@@ -1,7 +1,7 @@
 """URDF of the hand (thesis §2.3 frames, Eq. 2.2-2.6): one chain of four revolute joints per finger.
 
 Link k's frame is the thesis's frame k, so the parameter file's centres of mass and inertias
-apply in it unchanged. Joint limits carry the actuator's stall torque and no-load speed at the joint.
+apply in it unchanged. Joint limits carry the actuator's stall torque and no-load speed.
 """
 
 from __future__ import annotations

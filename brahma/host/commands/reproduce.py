@@ -25,7 +25,7 @@ def chapters() -> list[str]:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("reproduce", help="regenerate a thesis chapter's figures, tables and metrics",
+    p = sub.add_parser("reproduce", help="regenerate a thesis chapter's figures and metrics",
                        description="Regenerate a thesis chapter into DIR/<chapter>/: PNG figures, "
                        "CSV time series, report.md and metrics.json. "
                        f"Chapters: {', '.join(chapters())}, or 'all'.")
