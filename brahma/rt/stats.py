@@ -1,0 +1,99 @@
+"""Per-task timing records: preallocated sample rings, exact aggregates, and their summaries."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class ExecSummary:
+    """Execution time of one task's steps, seconds. Percentiles are over the kept samples."""
+
+    count: int
+    min_s: float
+    mean_s: float
+    p99_s: float
+    max_s: float
+
+
+@dataclass(frozen=True)
+class LatencySummary:
+    """Wake-up latency (start of the step minus its release time), seconds."""
+
+    count: int
+    p50_s: float
+    p99_s: float
+    p999_s: float
+    max_s: float
+
+
+class TimingRecorder:
+    """Execution times and latencies of one task, written by one thread in the loop.
+
+    The last `capacity` samples are kept for percentiles; count, min, max and sum are exact over
+    the whole run. Nothing is allocated per sample.
+    """
+
+    def __init__(self, capacity: int) -> None:
+        if capacity < 1:
+            raise ValueError(f"stats capacity must be >= 1, got {capacity}")
+        self._capacity = capacity
+        self._exec = np.zeros(capacity, dtype=np.int64)
+        self._lat = np.zeros(capacity, dtype=np.int64)
+        self.count = 0
+        self.latency_count = 0
+        self.exec_min_ns = 0
+        self.exec_max_ns = 0
+        self.exec_sum_ns = 0
+        self.lat_max_ns = 0
+        self.overruns = 0
+        self.consecutive_overruns = 0
+        self.max_consecutive_overruns = 0
+        self.skipped = 0
+
+    def add(self, exec_ns: int, latency_ns: int | None) -> None:
+        """Record one step; `latency_ns` is None where there is no release time (as fast as
+        possible)."""
+        i = self.count % self._capacity
+        self._exec[i] = exec_ns
+        if self.count == 0 or exec_ns < self.exec_min_ns:
+            self.exec_min_ns = exec_ns
+        if exec_ns > self.exec_max_ns:
+            self.exec_max_ns = exec_ns
+        self.exec_sum_ns += exec_ns
+        self.count += 1
+        if latency_ns is not None:
+            self._lat[self.latency_count % self._capacity] = latency_ns
+            if latency_ns > self.lat_max_ns or self.latency_count == 0:
+                self.lat_max_ns = latency_ns
+            self.latency_count += 1
+
+    def deadline(self, missed: bool) -> None:
+        """Record whether the step just recorded missed its deadline."""
+        if missed:
+            self.overruns += 1
+            self.consecutive_overruns += 1
+            self.max_consecutive_overruns = max(self.max_consecutive_overruns,
+                                                self.consecutive_overruns)
+        else:
+            self.consecutive_overruns = 0
+
+    def exec_summary(self) -> ExecSummary | None:
+        if self.count == 0:
+            return None
+        kept = self._exec[: min(self.count, self._capacity)]
+        return ExecSummary(count=self.count, min_s=self.exec_min_ns * 1e-9,
+                           mean_s=self.exec_sum_ns / self.count * 1e-9,
+                           p99_s=float(np.percentile(kept, 99)) * 1e-9,
+                           max_s=self.exec_max_ns * 1e-9)
+
+    def latency_summary(self) -> LatencySummary | None:
+        if self.latency_count == 0:
+            return None
+        kept = self._lat[: min(self.latency_count, self._capacity)]
+        p50, p99, p999 = np.percentile(kept, [50, 99, 99.9])
+        return LatencySummary(count=self.latency_count, p50_s=float(p50) * 1e-9,
+                              p99_s=float(p99) * 1e-9, p999_s=float(p999) * 1e-9,
+                              max_s=self.lat_max_ns * 1e-9)
