@@ -196,6 +196,9 @@ class Executive:
                 sync_loop(state)
             else:
                 self._run_threads(state)
+        except BaseException:  # KeyboardInterrupt, SystemExit: an outside stop
+            self._stop.set()
+            raise
         finally:
             status = self._status(state)
             safe_errors = self._safe_state(status)

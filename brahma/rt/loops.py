@@ -155,10 +155,11 @@ def sync_loop(state: RunState) -> None:
             state.overran(who, k, t, policy.stop_after, worst_i if worst_i >= 0 else None)
             return
         nk = policy.next_index(k, end, t0, P)
-        if nk > k + 1:
-            tick_rec.skipped += nk - k - 1
+        if nk > k + 1:  # skipped ticks k+1 .. nk-1 (those inside the run)
+            hi = nk if n_ticks is None else min(nk, n_ticks)
+            tick_rec.skipped += max(0, hi - k - 1)
             for i, s in enumerate(state.specs):
-                recs[i].skipped += s.count_due(k + 1, nk)
+                recs[i].skipped += s.count_due(k + 1, hi)
         k = nk
 
 
@@ -193,6 +194,7 @@ def _task_body(state: RunState, i: int, with_hooks: bool) -> None:
     stop, trace, n_ticks = state.stop, state.trace, state.n_ticks
     step = state.tasks[i].step
     rec = state.recorders[i]
+    n_act = None if n_ticks is None else max(0, (n_ticks - o + d - 1) // d)  # activations in run
     j = 0
     while not stop.is_set():
         tick = o + j * d
@@ -223,5 +225,5 @@ def _task_body(state: RunState, i: int, with_hooks: bool) -> None:
             state.overran(spec.name, tick, t, policy.stop_after, i)
             return
         nj = policy.next_index(j, end, origin, period)
-        rec.skipped += nj - j - 1
+        rec.skipped += max(0, (nj if n_act is None else min(nj, n_act)) - j - 1)
         j = nj

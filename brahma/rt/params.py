@@ -201,10 +201,16 @@ class ParamServer:
     def request(self, name: str, value: Any) -> None:
         """Validate `value` now (raises ParameterError) and queue it for the next tick boundary.
         A later request for the same parameter before that boundary replaces this one."""
-        stored = validate(name, self._spec(name), value)
+        self.request_all({name: value})
+
+    def request_all(self, values: Mapping[str, Any]) -> None:
+        """Validate every value, then queue them together: they take effect at the same tick.
+        If any is invalid, none is queued."""
+        stored = {name: validate(name, self._spec(name), v) for name, v in values.items()}
         with self._lock:
-            prev = self._pending.get(name)
-            self._pending[name] = (stored, 0 if prev is None else prev[1] + 1)
+            for name, v in stored.items():
+                prev = self._pending.get(name)
+                self._pending[name] = (v, 0 if prev is None else prev[1] + 1)
 
     def pending(self) -> int:
         """Number of parameters with a queued change."""

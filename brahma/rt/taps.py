@@ -87,7 +87,7 @@ class Tap:
         ticks, times, values = self._ticks[idx], self._times[idx], self._values[idx]
         # the writer may have moved on while we copied: slots of samples older than
         # (count now - capacity) may hold newer data, so drop those samples
-        valid = max(start, self._count - self.capacity)
+        valid = min(max(start, self._count - self.capacity), end)
         k = valid - start
         return TapRead(ticks=ticks[k:], times=times[k:], values=values[k:], cursor=end,
                        lost=max(0, valid - cursor))
