@@ -220,8 +220,9 @@ class Executive:
             trace=state.trace)
 
     def _set_origin(self, state: RunState) -> None:
-        """Tick 0 is released start_delay_s from now."""
-        state.t0 = now_ns() + round(self.config.start_delay_s * 1e9)
+        """Tick 0 is released start_delay_s from now (now, as fast as possible)."""
+        delay = self.config.start_delay_s if self.config.realtime else 0.0
+        state.t0 = now_ns() + round(delay * 1e9)
         if state.trace is not None:
             state.trace.origin_ns = state.t0
 

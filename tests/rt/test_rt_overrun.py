@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import time
 
 import pytest
@@ -59,7 +60,7 @@ def test_skip_drops_missed_activations(mode):
     r, ran, _ = run(mode, OverrunPolicy("skip"), ticks=n)
     assert r.status is RunStatus.COMPLETED
     got = ran["sleeper"]
-    assert got[0] == 0 and all(b - a >= 2 for a, b in zip(got, got[1:], strict=False))
+    assert got[0] == 0 and all(b - a >= 2 for a, b in itertools.pairwise(got))
     s = r.tasks["sleeper"]
     assert s.activations == len(got) and s.overruns == len(got)
     assert s.activations + s.skipped == n  # every activation inside the run: run or skipped

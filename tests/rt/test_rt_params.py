@@ -127,7 +127,7 @@ def test_spec_and_declare_errors():
     s = server()
     with pytest.raises(ValueError, match="already declared"):
         s.declare("kp", ParamSpec(), 1.0)
-    with pytest.raises(ParameterError, match="'x'.*shape"):
+    with pytest.raises(ParameterError, match=r"'x'.*shape"):
         s.declare("x", ParamSpec(shape=(3,)), [1.0, 2.0])
     with pytest.raises(ValueError, match="choices"):
         ParamSpec("enum")
