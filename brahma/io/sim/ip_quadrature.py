@@ -1,0 +1,85 @@
+"""Simulated IP-Quadrature counter, fed by the encoder model from a simulated shaft angle."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from brahma.io import _checks
+from brahma.io.counter import to_register
+from brahma.io.encoder import EncoderModel, angle_to_counts
+from brahma.io.quadrature import QuadratureBoard
+
+
+class SimIpQuadrature(QuadratureBoard):
+    """Simulated IP-Quadrature. Plant side: `set_shaft_angle(channel, angle_rad)`, the motor
+    shaft angle that channel's encoder sees. The encoder's absolute count is
+    `angle_to_counts(angle)`; its index pulse is at every transition between absolute counts
+    m*C - 1 and m*C (C = counts per motor turn), in either direction. The shaft is tracked in
+    every state; the counter counts (and sees index pulses) only while active.
+    """
+
+    def __init__(self, encoders: EncoderModel | Sequence[EncoderModel],
+                 name: str | None = None) -> None:
+        super().__init__(name)
+        encs = (encoders,) * self.n_channels if isinstance(encoders, EncoderModel) \
+            else tuple(encoders)
+        if len(encs) != self.n_channels:
+            raise ValueError(f"{self.name}: need 1 or {self.n_channels} encoder models, "
+                             f"got {len(encs)}")
+        self.encoders = encs
+        n = self.n_channels
+        self._absolute = np.zeros(n, dtype=np.int64)  # encoder counts of the shaft angle
+        self._zero = np.zeros(n, dtype=np.int64)  # absolute count at which the counter reads 0
+        self._armed = np.zeros(n, dtype=bool)
+        self._seen = np.zeros(n, dtype=bool)
+        self._latched = np.zeros(n, dtype=np.int64)
+
+    def set_shaft_angle(self, channel: int, angle_rad: float) -> None:
+        who = f"{self.name}.set_shaft_angle"
+        ch = int(_checks.select_channels(who, channel, self.n_channels)[0])
+        angle = float(_checks.finite_values(who, angle_rad, 1, "rad")[0])
+        new = int(angle_to_counts(self.encoders[ch], angle))
+        if self._armed[ch]:
+            self._index(ch, int(self._absolute[ch]), new)
+        self._absolute[ch] = new
+
+    def _index(self, ch: int, old: int, new: int) -> None:
+        """First index transition from `old` to `new` in the direction of motion, if any."""
+        c = self.encoders[ch].counts_per_motor_turn
+        if new > old:
+            m = old // c + 1  # smallest m with m*c > old
+            crossed = m * c <= new
+        else:
+            m = old // c  # largest m with m*c <= old
+            crossed = m * c > new
+        if not crossed:
+            return
+        self._latched[ch] = to_register(m * c - self._zero[ch], self.counter_bits)
+        self._seen[ch] = True
+        self._armed[ch] = False
+        if self.params["index_mode"][ch] == "reset":
+            self._zero[ch] = m * c
+
+    def _on_activate(self) -> None:
+        self._zero[:] = self._absolute
+        self._clear_index_hw(np.arange(self.n_channels))
+
+    def _on_deactivate(self) -> None:
+        self._armed[:] = False
+
+    def _read_registers_hw(self, channels: np.ndarray) -> np.ndarray:
+        return to_register(self._absolute[channels] - self._zero[channels], self.counter_bits)
+
+    def _reset_hw(self, channels: np.ndarray) -> None:
+        self._zero[channels] = self._absolute[channels]
+
+    def _read_index_hw(self, channels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return self._seen[channels].copy(), self._latched[channels].copy()
+
+    def _clear_index_hw(self, channels: np.ndarray) -> None:
+        modes = np.array(self.params["index_mode"])[channels]
+        self._armed[channels] = modes != "off"
+        self._seen[channels] = False
+        self._latched[channels] = 0
