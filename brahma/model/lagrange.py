@@ -94,6 +94,11 @@ def coriolis_matrix(model: FingerDynamics, q: np.ndarray, dq: np.ndarray) -> np.
     return gen.coriolis_matrix(_vec3(q, "q"), _vec3(dq, "dq"), model.params)
 
 
+def coriolis_torque(model: FingerDynamics, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+    """C(θ, θ̇) θ̇: the centripetal (θ̇k²) and Coriolis (θ̇k θ̇j) torques of Eq. A3."""
+    return gen.coriolis_torque(_vec3(q, "q"), _vec3(dq, "dq"), model.params)
+
+
 def gravity_torque(model: FingerDynamics, q: np.ndarray) -> np.ndarray:
     """G(θ) = ∂P/∂θ (Eq. A6)."""
     return gen.gravity(_vec3(q, "q"), model.params)
@@ -144,7 +149,7 @@ def torque_split(model: FingerDynamics, q: np.ndarray, dq: np.ndarray,
     qs, dqs, ddqs = np.atleast_2d(q), np.atleast_2d(dq), np.atleast_2d(ddq)
     p = model.params
     inertia = np.array([gen.mass_matrix(a, p) @ b for a, b in zip(qs, ddqs, strict=True)])
-    coriolis = np.array([gen.coriolis_matrix(a, b, p) @ b for a, b in zip(qs, dqs, strict=True)])
+    coriolis = np.array([gen.coriolis_torque(a, b, p) for a, b in zip(qs, dqs, strict=True)])
     gravity = np.array([gen.gravity(a, p) for a in qs])
     friction = dqs * model.damping
     parts = (inertia, coriolis, gravity, friction)
@@ -158,8 +163,8 @@ def inverse_dynamics(model: FingerDynamics, q: np.ndarray, dq: np.ndarray,
     """τ = D θ̈ + C θ̇ + G + β θ̇ (Eq. 3.3) for one state."""
     q, dq, ddq = _vec3(q, "q"), _vec3(dq, "dq"), _vec3(ddq, "ddq")
     p = model.params
-    return (gen.mass_matrix(q, p) @ ddq + gen.coriolis_matrix(q, dq, p) @ dq
-            + gen.gravity(q, p) + model.damping * dq)
+    return (gen.mass_matrix(q, p) @ ddq + gen.coriolis_torque(q, dq, p) + gen.gravity(q, p)
+            + model.damping * dq)
 
 
 def forward_dynamics(model: FingerDynamics, q: np.ndarray, dq: np.ndarray,
@@ -167,5 +172,5 @@ def forward_dynamics(model: FingerDynamics, q: np.ndarray, dq: np.ndarray,
     """θ̈ = D⁻¹ (τ − β θ̇ − C θ̇ − G) (Eq. 3.3 solved for the accelerations)."""
     q, dq, tau = _vec3(q, "q"), _vec3(dq, "dq"), _vec3(tau, "tau")
     p = model.params
-    rhs = tau - model.damping * dq - gen.coriolis_matrix(q, dq, p) @ dq - gen.gravity(q, p)
+    rhs = tau - model.damping * dq - gen.coriolis_torque(q, dq, p) - gen.gravity(q, p)
     return np.linalg.solve(gen.mass_matrix(q, p), rhs)

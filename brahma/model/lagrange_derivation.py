@@ -192,6 +192,8 @@ def generate_source(d: Derivation | None = None) -> str:
         ("mass_matrix", "D(q), Eq. A4.", "q, p", mat(d.D), (3, 3)),
         ("coriolis_matrix", "C(q, dq) from Christoffel symbols, Eq. A5/A8.", "q, dq, p",
          mat(d.C), (3, 3)),
+        ("coriolis_torque", "C(q, dq) dq: centripetal and Coriolis torques, Eq. A3.", "q, dq, p",
+         list(sp.expand(d.C * sp.Matrix(d.dq))), (3,)),
         ("gravity", "G(q), Eq. A6.", "q, p", list(d.G), (3,)),
         ("mass_matrix_dot", "dD/dt along (q, dq).", "q, dq, p", mat(d.Ddot), (3, 3)),
         ("kinetic_energy", "K = dq' D dq / 2.", "q, dq, p", [d.K], ()),

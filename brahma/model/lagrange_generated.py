@@ -114,6 +114,60 @@ def coriolis_matrix(q, dq, p):
     ])
 
 
+def coriolis_torque(q, dq, p):
+    """C(q, dq) dq: centripetal and Coriolis torques, Eq. A3."""
+    m5 = p[1]
+    m6 = p[2]
+    aB = p[3]
+    aC = p[4]
+    cx5 = p[7]
+    cy5 = p[8]
+    cx6 = p[9]
+    cy6 = p[10]
+    q5 = q[1]
+    q6 = q[2]
+    dq4 = dq[0]
+    dq5 = dq[1]
+    dq6 = dq[2]
+    x0 = dq5**2
+    x1 = aC*x0
+    x2 = sin(q5)
+    x3 = aB*x2
+    x4 = m6*x3
+    x5 = m5*x0
+    x6 = cx5*x3
+    x7 = q5 + q6
+    x8 = sin(x7)
+    x9 = cx6*x8
+    x10 = aB*m6
+    x11 = x10*x9
+    x12 = dq6**2
+    x13 = cos(q5)
+    x14 = aB*cy5*x13
+    x15 = cos(x7)
+    x16 = cy6*x15
+    x17 = x10*x16
+    x18 = 2*dq4
+    x19 = dq5*x18
+    x20 = aC*x19
+    x21 = m5*x19
+    x22 = dq6*x11
+    x23 = 2*dq5
+    x24 = dq6*x17
+    x25 = cx6*sin(q6)
+    x26 = aC*m6
+    x27 = x12*x26
+    x28 = cy6*cos(q6)
+    x29 = dq6*x26
+    x30 = x25*x29
+    x31 = x28*x29
+    x32 = x18*x30 + x18*x31 + x23*x30 + x23*x31 + x25*x27 + x27*x28
+    x33 = dq4**2
+    x34 = aC*x33
+    x35 = aB*x33
+    return np.array([-x0*x11 - x0*x17 - x1*x4 - x11*x12 - x11*x19 - x12*x17 - x14*x21 - x14*x5 - x17*x19 - x18*x22 - x18*x24 - x20*x4 - x21*x6 - x22*x23 - x23*x24 - x32 - x5*x6, aB*aC*m6*x2*x33 + aB*cx5*m5*x2*x33 + aB*cx6*m6*x33*x8 + aB*cy5*m5*x13*x33 + aB*cy6*m6*x15*x33 - x32, m6*(x1*x25 + x1*x28 + x16*x35 + x20*x25 + x20*x28 + x25*x34 + x28*x34 + x35*x9)])
+
+
 def gravity(q, p):
     """G(q), Eq. A6."""
     m4 = p[0]
