@@ -1,1 +1,1 @@
-"""Linear models, eigenstructure assignment, the servo controller, LQR, discretization, references."""
+"""Linear models, eigenstructure assignment, the servo controller, LQR, references."""
