@@ -19,13 +19,14 @@ import os
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 from brahma.rt.loops import BoundaryHook, LoopConfig, RunState, sync_loop, task_loop
 from brahma.rt.params import ParamServer
 from brahma.rt.result import FaultInfo, RunResult, RunStatus, TaskReport
 from brahma.rt.rtsetup import (
+    Applied,
     RtReport,
     RtSettings,
     apply_process,
@@ -190,7 +191,11 @@ class Executive:
         thread_restore = None
         try:
             if cfg.mode == "synchronous":
-                thread_rt, thread_restore = apply_thread(cfg.rt, cfg.rt.fifo_priority)
+                prio = cfg.rt.fifo_priority if cfg.realtime else None
+                thread_rt, thread_restore = apply_thread(cfg.rt, prio)
+                if prio is None and cfg.rt.fifo_priority is not None:
+                    thread_rt = replace(thread_rt, sched_fifo=Applied(
+                        True, False, "not applied: as fast as possible runs at normal priority"))
                 state.threads_rt["executive"] = thread_rt
                 self._set_origin(state)
                 sync_loop(state)
@@ -238,7 +243,10 @@ class Executive:
         for th in threads:
             th.start()
         try:
-            ready.wait()
+            try:
+                ready.wait()
+            except threading.BrokenBarrierError:
+                pass  # a thread failed to set up: its fault is recorded, the others return
             for th in threads:
                 while th.is_alive():
                     th.join(0.05)

@@ -168,7 +168,12 @@ def task_loop(state: RunState, i: int, with_hooks: bool, priority: int | None,
     """Multi-task mode: the body of task i's thread."""
     cfg = state.cfg
     spec = state.specs[i]
-    thread_rt, restore = apply_thread(cfg.rt, priority)
+    try:
+        thread_rt, restore = apply_thread(cfg.rt, priority)
+    except Exception as e:  # never leave the other threads waiting at the barrier
+        state.raised(spec.name, -1, 0.0, e, None)
+        ready.abort()
+        return
     state.threads_rt[spec.name] = thread_rt
     try:
         ready.wait()

@@ -75,20 +75,13 @@ class RunResult:
         """Process CPU time over wall time (1.0 = one core busy)."""
         return self.cpu_s / self.wall_s if self.wall_s > 0 else 0.0
 
+    def reports(self) -> list[TaskReport]:
+        """The task reports, then (synchronous mode) the tick's."""
+        return list(self.tasks.values()) + ([self.tick] if self.tick else [])
+
     def table(self) -> str:
         """A plain-text summary: one row per task, then the real-time report."""
-        head = (f"{'task':<14}{'div':>4}{'runs':>8}{'ovr':>6}{'skip':>6}"
-                f"{'exec min/mean/p99/max (us)':>30}{'latency p50/p99/p99.9/max (us)':>34}")
-        rows = [head]
-        reports = list(self.tasks.values()) + ([self.tick] if self.tick else [])
-        for r in reports:
-            ex = (f"{r.exec.min_s * 1e6:.1f}/{r.exec.mean_s * 1e6:.1f}/{r.exec.p99_s * 1e6:.1f}/"
-                  f"{r.exec.max_s * 1e6:.1f}" if r.exec else "-")
-            la = (f"{r.latency.p50_s * 1e6:.1f}/{r.latency.p99_s * 1e6:.1f}/"
-                  f"{r.latency.p999_s * 1e6:.1f}/{r.latency.max_s * 1e6:.1f}"
-                  if r.latency else "-")
-            rows.append(f"{r.name:<14}{r.divisor:>4}{r.activations:>8}{r.overruns:>6}"
-                        f"{r.skipped:>6}{ex:>30}{la:>34}")
+        rows = [TABLE_HEAD, *(table_row(r) for r in self.reports())]
         rows.append(f"status {self.status.value}, {self.ticks} ticks, wall {self.wall_s:.3f} s, "
                     f"cpu share {self.cpu_share:.3f}")
         if self.fault:
@@ -96,3 +89,17 @@ class RunResult:
                         f"{self.fault.message}")
         rows.extend(self.rt.lines())
         return "\n".join(rows)
+
+
+TABLE_HEAD = (f"{'task':<10}{'div':>4}{'runs':>8}{'ovr':>6}{'skip':>6}"
+              f"{'exec min/mean/p99/max (us)':>30}{'latency p50/p99/p99.9/max (us)':>34}")
+
+
+def table_row(r: TaskReport) -> str:
+    """One task's row under TABLE_HEAD."""
+    ex = (f"{r.exec.min_s * 1e6:.1f}/{r.exec.mean_s * 1e6:.1f}/{r.exec.p99_s * 1e6:.1f}/"
+          f"{r.exec.max_s * 1e6:.1f}" if r.exec else "-")
+    la = (f"{r.latency.p50_s * 1e6:.1f}/{r.latency.p99_s * 1e6:.1f}/"
+          f"{r.latency.p999_s * 1e6:.1f}/{r.latency.max_s * 1e6:.1f}" if r.latency else "-")
+    return (f"{r.name:<10}{r.divisor:>4}{r.activations:>8}{r.overruns:>6}{r.skipped:>6}"
+            f"{ex:>30}{la:>34}")

@@ -377,3 +377,35 @@ def test_rt_report_matches_what_the_threads_saw(mode):
     # the calling thread and the process are put back
     assert (os.sched_getscheduler(0), os.sched_getaffinity(0), gc.isenabled()) == before
     assert "SCHED_FIFO" in r.table()
+
+
+def test_as_fast_as_possible_never_runs_at_real_time_priority():
+    seen = []
+    ex = Executive(ExecutiveConfig(realtime=False, rt=RtSettings(mlockall=False)))
+    ex.add_task(FunctionTask("a", lambda k, t: seen.append(os.sched_getscheduler(0))))
+    r = ex.run(ticks=3)
+    fifo = r.rt.threads["executive"].sched_fifo
+    assert fifo.requested and not fifo.ok and "as fast as possible" in fifo.detail
+    assert os.SCHED_FIFO not in seen
+
+
+def test_a_thread_that_fails_to_set_up_does_not_hang_the_run(monkeypatch):
+    import brahma.rt.loops as loops
+
+    real = loops.apply_thread
+
+    def flaky(settings, priority):
+        if threading.current_thread().name == "rt:b":
+            raise RuntimeError("no such scheduler")
+        return real(settings, priority)
+
+    monkeypatch.setattr(loops, "apply_thread", flaky)
+    calls = []
+    ex = Executive(cfg(mode="multitask"))
+    ex.add_task(FunctionTask("a", lambda k, t: None))
+    ex.add_task(FunctionTask("b", lambda k, t: None))
+    ex.add_safe_state(calls.append)
+    r = ex.run(ticks=1000)
+    assert r.status is RunStatus.FAULT and r.fault.task == "b"
+    assert "no such scheduler" in r.fault.message and calls == [RunStatus.FAULT]
+    assert r.tasks["b"].activations == 0 and r.tasks["a"].activations < 1000
