@@ -1,0 +1,482 @@
+"""The network link between HIL nodes, on Zenoh (spec §0, §6; DESIGN: messaging).
+
+Peer mode with explicit TCP endpoints and no multicast scouting (the rig's machines are named,
+not discovered; the build machine has only loopback). Every message is `brahma.hil.schema`
+bytes on the key `brahma/<rig>/<topic>`.
+
+    link = Link.open(1, rig="bench", listen=["tcp/127.0.0.1:7447"])
+    dac = link.subscribe("dac", DacOut)          # an Inbox: queue + latest value + stats
+    link.publish("sensors", SensorsIn(counts, adc), tick=k)
+    msg = dac.poll()                             # non-blocking; None if nothing new
+    s = dac.latest()                             # brahma.rt.ports.Sample: .value, .tick
+    link.ping(2)                                 # round trip to node 2, s (or None)
+    link.snapshot()                              # counters and latencies, JSON-ready
+    link.close()
+
+Subscriber callbacks run in Zenoh's threads. There an Inbox only decodes, counts, appends to a
+bounded deque and swaps the latest-value reference (no waiting on the real-time side), and
+counts every error instead of raising it into Zenoh.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import threading
+import time
+from collections import deque
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import zenoh
+
+from brahma.errors import BrahmaError, ConfigError
+from brahma.hil.linkstats import LatencyRecorder, LinkStats
+from brahma.hil.schema import (
+    BROADCAST,
+    DEFAULT_MAX_BYTES,
+    FLAG_SIMULATED,
+    HEADER_BYTES,
+    SCHEMA_VERSION,
+    Body,
+    Kind,
+    Message,
+    MessageError,
+    Ping,
+    Pong,
+    decode,
+    encode,
+)
+from brahma.rt.ports import Mailbox, Sample
+
+Clock = Callable[[], int]
+_CHUNK = r"[A-Za-z0-9_-]+"
+_TOPIC = re.compile(rf"{_CHUNK}(/{_CHUNK})*")
+_ENDPOINT = re.compile(r"(tcp|udp)/(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9.-]+):(\d{1,5})")
+_INTERNAL = "_link"  # topics of the link itself (ping/pong); not for applications
+
+
+_DROP, _BLOCK = zenoh.CongestionControl.DROP, zenoh.CongestionControl.BLOCK
+_RT, _DATA = zenoh.Priority.REAL_TIME, zenoh.Priority.DATA
+_QOS = {Kind.DAC_OUT: (_DROP, _RT), Kind.SENSORS_IN: (_DROP, _RT), Kind.PING: (_DROP, _RT),
+        Kind.PONG: (_DROP, _RT), Kind.HEARTBEAT: (_DROP, _DATA), Kind.COMMAND: (_BLOCK, _RT),
+        Kind.PARAM_WRITE: (_BLOCK, _DATA), Kind.PARAM_ACK: (_BLOCK, _DATA),
+        Kind.STATUS: (_BLOCK, _DATA)}
+
+
+class LinkError(BrahmaError):
+    """The link cannot be opened, or is used after close."""
+
+
+def _topic(topic: str) -> str:
+    if not isinstance(topic, str) or not _TOPIC.fullmatch(topic):
+        raise ConfigError(f"topic {topic!r}: expected chunks of letters, digits, '_' or '-' "
+                          f"separated by '/' (no wildcards)")
+    return topic
+
+
+@dataclass(frozen=True)
+class LinkConfig:
+    """How one node joins the rig's network.
+
+    listen/connect: Zenoh endpoints "tcp/<host>:<port>" (or udp). A node that only connects
+    needs no listen endpoint. `simulated` sets FLAG_SIMULATED on every message sent.
+    """
+
+    node_id: int
+    rig: str = "default"
+    listen: tuple[str, ...] = ()
+    connect: tuple[str, ...] = ()
+    max_message_bytes: int = DEFAULT_MAX_BYTES
+    queue_size: int = 256  # default depth of an Inbox's queue
+    simulated: bool = False
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.node_id, int) or not 0 <= self.node_id < BROADCAST:
+            raise ConfigError(f"node_id {self.node_id!r}: expected an int in 0..{BROADCAST - 1}")
+        if not isinstance(self.rig, str) or not re.fullmatch(_CHUNK, self.rig):
+            raise ConfigError(f"rig {self.rig!r}: expected letters, digits, '_' or '-'")
+        for name in ("listen", "connect"):
+            eps = getattr(self, name)
+            eps = (eps,) if isinstance(eps, str) else tuple(eps)
+            for ep in eps:
+                m = _ENDPOINT.fullmatch(ep) if isinstance(ep, str) else None
+                if m is None or int(m.group(3)) > 65535:
+                    raise ConfigError(f"{name} endpoint {ep!r}: expected 'tcp/<host>:<port>' "
+                                      f"(or udp/...), port 0..65535")
+            object.__setattr__(self, name, eps)
+        if not self.listen and not self.connect:
+            raise ConfigError("a link needs at least one listen or connect endpoint")
+        if not HEADER_BYTES < self.max_message_bytes <= 1 << 24:
+            raise ConfigError(f"max_message_bytes {self.max_message_bytes}: expected "
+                              f"{HEADER_BYTES + 1}..{1 << 24}")
+        if self.queue_size < 1:
+            raise ConfigError(f"queue_size {self.queue_size}: expected >= 1")
+
+    def key(self, topic: str) -> str:
+        return f"brahma/{self.rig}/{_topic(topic)}"
+
+    def zenoh_config(self) -> zenoh.Config:
+        """Peer mode, these endpoints only: no multicast scouting and no gossip, so the node
+        talks to exactly the peers it was told about."""
+        cfg = zenoh.Config()
+        cfg.insert_json5("mode", json.dumps("peer"))
+        cfg.insert_json5("scouting/multicast/enabled", "false")
+        cfg.insert_json5("scouting/gossip/enabled", "false")
+        cfg.insert_json5("listen/endpoints", json.dumps(list(self.listen)))
+        cfg.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
+        return cfg
+
+
+class Inbox:
+    """What one subscription receives: a bounded FIFO (oldest dropped when full, counted), a
+    latest-value mailbox, per-sender `LinkStats`, and counts of rejected messages.
+
+    `_receive` runs in Zenoh's thread; everything else is for the reader's side.
+    """
+
+    def __init__(self, topic: str, kind: type[Body] | None, queue_size: int, max_bytes: int,
+                 callback: Callable[[Message], None] | None, clock: Clock) -> None:
+        self.topic = topic
+        self.kind = kind
+        self._queue: deque[Message] = deque(maxlen=queue_size)
+        self._mailbox: Mailbox[Message] = Mailbox(topic)
+        self._callback = callback
+        self._max_bytes = max_bytes
+        self._clock = clock
+        self._streams: dict[int, LinkStats] = {}
+        self._errors: dict[str, int] = {}
+        self._last_error = ""
+        self._counts = {"overflow": 0, "wrong_kind": 0}
+        self._lock = threading.Lock()  # guards creation of streams and the error counts
+        self._ready = threading.Event()
+
+    # --- Zenoh side
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        recv_ns = self._clock()
+        try:
+            self._receive(sample.payload.to_bytes(), recv_ns)
+        except Exception as e:  # nothing may escape into Zenoh's thread
+            self._count_error("internal", f"{type(e).__name__}: {e}")
+
+    def _receive(self, data: bytes, recv_ns: int) -> None:
+        try:
+            msg = decode(data, self._max_bytes)
+        except MessageError as e:
+            self._count_error(e.reason.value, str(e))
+            return
+        if self.kind is not None and not isinstance(msg.body, self.kind):
+            self._bump("wrong_kind")
+            return
+        stats = self._streams.get(msg.node_id)
+        if stats is None:
+            with self._lock:
+                stats = self._streams.setdefault(msg.node_id, LinkStats())
+        arrival = stats.record(msg.seq, msg.stamp_ns, recv_ns)
+        if not arrival.deliver:
+            return
+        if arrival.newest:
+            self._mailbox.write(msg, msg.tick)
+        if len(self._queue) == self._queue.maxlen:
+            self._bump("overflow")
+        self._queue.append(msg)
+        self._ready.set()
+        if self._callback is not None:
+            try:
+                self._callback(msg)
+            except Exception as e:  # a user callback must not break the link
+                self._count_error("callback", f"{type(e).__name__}: {e}")
+
+    def _bump(self, name: str) -> None:
+        with self._lock:
+            self._counts[name] += 1
+
+    def _count_error(self, reason: str, text: str) -> None:
+        with self._lock:
+            self._errors[reason] = self._errors.get(reason, 0) + 1
+            self._last_error = text
+
+    # --- reader side
+    def poll(self) -> Message | None:
+        """The oldest queued message, or None; never blocks."""
+        try:
+            return self._queue.popleft()
+        except IndexError:
+            return None
+
+    def drain(self) -> list[Message]:
+        """Every queued message, oldest first; never blocks."""
+        out = []
+        while (m := self.poll()) is not None:
+            out.append(m)
+        return out
+
+    def latest(self) -> Sample[Message] | None:
+        """The newest message (by sequence) and the tick it was written at; not dequeued."""
+        return self._mailbox.read()
+
+    def wait(self, timeout_s: float) -> Message | None:
+        """The oldest queued message, waiting up to `timeout_s`. Not for real-time loops."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            m = self.poll()
+            if m is not None:
+                return m
+            self._ready.clear()
+            m = self.poll()
+            if m is not None:
+                return m
+            remaining = deadline - time.monotonic()
+            if remaining <= 0 or not self._ready.wait(remaining):
+                return None
+
+    def stats(self, node_id: int) -> LinkStats | None:
+        """The stream statistics of messages from `node_id`, if any arrived."""
+        return self._streams.get(node_id)
+
+    @property
+    def errors(self) -> dict[str, int]:
+        """Rejected messages by reason (`schema.Reason` values, 'callback', 'internal')."""
+        with self._lock:
+            return dict(self._errors)
+
+    def snapshot(self) -> dict[str, Any]:
+        with self._lock:
+            out: dict[str, Any] = {"errors": dict(self._errors), "last_error": self._last_error,
+                                   **self._counts, "queued": len(self._queue)}
+            streams = dict(self._streams)
+        out["streams"] = {str(n): s.snapshot() for n, s in sorted(streams.items())}
+        return out
+
+
+@dataclass
+class _Outlet:
+    """One published topic: its Zenoh publisher, next sequence number and counters."""
+
+    publisher: Any
+    seq: int = 0
+    messages: int = 0
+    raw: int = 0
+    bytes: int = 0
+    lock: threading.Lock = field(default_factory=threading.Lock)
+
+
+class Link:
+    """One node's session on the rig's network. Open with `Link.open`; close with `close`."""
+
+    def __init__(self, config: LinkConfig, clock: Clock = time.monotonic_ns) -> None:
+        self.config = config
+        self._clock = clock
+        self._flags = FLAG_SIMULATED if config.simulated else 0
+        try:
+            self._session = zenoh.open(config.zenoh_config())
+        except zenoh.ZError as e:
+            raise LinkError(f"node {config.node_id}: cannot open the link (listen "
+                            f"{list(config.listen)}, connect {list(config.connect)}): "
+                            f"{e}") from None
+        self._closed = False
+        self._lock = threading.Lock()
+        self._outlets: dict[str, _Outlet] = {}
+        self._inboxes: list[tuple[Inbox, Any]] = []
+        self._rtt: dict[int, LatencyRecorder] = {}
+        me = config.node_id
+        self._subscribe(f"{_INTERNAL}/ping/{me}", Ping, 4, self._answer_ping)
+        self._pongs = self._subscribe(f"{_INTERNAL}/pong/{me}", Pong, 64, self._record_pong)
+
+    @classmethod
+    def open(cls, node_id: int, *, rig: str = "default", listen: Sequence[str] = (),
+             connect: Sequence[str] = (), clock: Clock = time.monotonic_ns,
+             **options: Any) -> Link:
+        """Open a peer session; `options` are the other `LinkConfig` fields."""
+        return cls(LinkConfig(node_id, rig, listen, connect, **options), clock)
+
+    @property
+    def node_id(self) -> int:
+        return self.config.node_id
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise LinkError(f"node {self.node_id}: the link is closed")
+
+    # --- publishing
+    def _outlet(self, topic: str, kind: Kind | None = None) -> _Outlet:
+        """The topic's publisher, declared on first use with the QoS of `kind` (see _QOS)."""
+        out = self._outlets.get(topic)
+        if out is None:
+            with self._lock:
+                self._check_open()
+                out = self._outlets.get(topic)
+                if out is None:
+                    congestion, priority = _QOS.get(kind, _QOS[Kind.DAC_OUT])
+                    pub = self._session.declare_publisher(
+                        self.config.key(topic), congestion_control=congestion,
+                        priority=priority, express=True)
+                    out = self._outlets[topic] = _Outlet(pub)
+        return out
+
+    def publish(self, topic: str, body: Body, *, tick: int) -> Message:
+        """Send `body` on `topic` as data of base tick `tick`; returns the message sent.
+
+        Sequence numbers count per topic from 0. The first message on a topic sets its QoS:
+        I/O frames, heartbeats and pings are dropped when the send queue is full (a control
+        loop wants the next sample, not an old one; the receiver counts it lost); commands,
+        parameters and status wait for room instead.
+        """
+        if _topic(topic).startswith(_INTERNAL):
+            raise ConfigError(f"topic {topic!r}: '{_INTERNAL}...' is reserved for the link")
+        return self._publish(topic, body, tick)
+
+    def _publish(self, topic: str, body: Body, tick: int) -> Message:
+        out = self._outlet(topic, body.KIND)
+        with out.lock:
+            msg = Message(body, self.node_id, out.seq, tick, self._clock(), self._flags)
+            data = encode(msg, self.config.max_message_bytes)
+            self._put(out, data)
+            out.seq += 1
+            out.messages += 1
+        return msg
+
+    def publish_raw(self, topic: str, data: bytes) -> None:
+        """Send bytes as they are (pre-encoded or deliberately malformed); for tests and tools."""
+        out = self._outlet(topic)
+        with out.lock:
+            self._put(out, bytes(data))
+            out.raw += 1
+
+    def _put(self, out: _Outlet, data: bytes) -> None:
+        self._check_open()
+        try:
+            out.publisher.put(data)
+        except zenoh.ZError as e:
+            raise LinkError(f"node {self.node_id}: put on {out.publisher.key_expr} failed: "
+                            f"{e}") from None
+        out.bytes += len(data)
+
+    # --- subscribing
+    def subscribe(self, topic: str, kind: type[Body] | None = None, *,
+                  callback: Callable[[Message], None] | None = None,
+                  queue_size: int | None = None) -> Inbox:
+        """An Inbox for `topic`. With `kind`, messages of other kinds are counted and dropped.
+        `callback(msg)` runs in Zenoh's thread after the message is queued: it must not block."""
+        return self._subscribe(_topic(topic), kind, queue_size or self.config.queue_size,
+                               callback)
+
+    def _subscribe(self, topic: str, kind: type[Body] | None, queue_size: int,
+                   callback: Callable[[Message], None] | None) -> Inbox:
+        inbox = Inbox(topic, kind, queue_size, self.config.max_message_bytes, callback,
+                      self._clock)
+        with self._lock:
+            self._check_open()
+            sub = self._session.declare_subscriber(self.config.key(topic), inbox._on_sample)
+            self._inboxes.append((inbox, sub))
+        return inbox
+
+    # --- connection state
+    def peers(self) -> list[str]:
+        """Zenoh ids of the peers this session is connected to now."""
+        self._check_open()
+        return [str(z) for z in self._session.info.peers_zid()]
+
+    def wait_for_peers(self, count: int = 1, timeout_s: float = 10.0) -> bool:
+        """Whether at least `count` peers were connected within `timeout_s`."""
+        return _poll_until(lambda: len(self.peers()) >= count, timeout_s)
+
+    def wait_for_subscribers(self, topic: str, timeout_s: float = 10.0) -> bool:
+        """Whether some subscriber (anywhere) matched `topic` within `timeout_s`."""
+        out = self._outlet(_topic(topic))
+        return _poll_until(lambda: out.publisher.matching_status.matching, timeout_s)
+
+    # --- round trips
+    def _answer_ping(self, msg: Message) -> None:
+        self._publish(f"{_INTERNAL}/pong/{msg.node_id}",
+                      Pong(msg.node_id, msg.seq, msg.stamp_ns), msg.tick)
+
+    def _record_pong(self, msg: Message) -> None:
+        rtt = self._clock() - msg.body.ping_stamp_ns
+        rec = self._rtt.get(msg.node_id)
+        if rec is None:
+            with self._lock:
+                rec = self._rtt.setdefault(msg.node_id, LatencyRecorder())
+        rec.add(rtt)
+
+    def send_ping(self, target_node: int, tick: int = 0) -> Message:
+        """Send a ping to `target_node` without waiting; its pong lands in the RTT statistics."""
+        return self._publish(f"{_INTERNAL}/ping/{target_node}", Ping(target_node), tick)
+
+    def ping(self, target_node: int, timeout_s: float = 1.0) -> float | None:
+        """Round-trip time to `target_node` in seconds, or None without a pong in `timeout_s`.
+        Call from one thread at a time (pongs of other pings are discarded)."""
+        sent = self.send_ping(target_node)
+        deadline = time.monotonic() + timeout_s
+        while (left := deadline - time.monotonic()) > 0:
+            m = self._pongs.wait(left)
+            if m is not None and m.node_id == target_node and m.body.ping_seq == sent.seq:
+                return (self._clock() - m.body.ping_stamp_ns) * 1e-9
+        return None
+
+    def wait_for_node(self, target_node: int, timeout_s: float = 10.0) -> bool:
+        """Whether `target_node` answered a ping within `timeout_s`: both directions work."""
+        deadline = time.monotonic() + timeout_s
+        while (left := deadline - time.monotonic()) > 0:
+            if self.ping(target_node, timeout_s=min(0.2, left)) is not None:
+                return True
+        return False
+
+    def rtt_ns(self, target_node: int) -> LatencyRecorder | None:
+        """Round-trip times of all pongs from `target_node` so far."""
+        return self._rtt.get(target_node)
+
+    # --- reports and lifecycle
+    def snapshot(self) -> dict[str, Any]:
+        """Everything counted so far, JSON-ready, for run logs."""
+        with self._lock:
+            outlets = dict(self._outlets)
+            inboxes = [i for i, _ in self._inboxes]
+            rtt = dict(self._rtt)
+        received: dict[str, Any] = {}
+        for inbox in inboxes:
+            name, n = inbox.topic, 2
+            while name in received:
+                name, n = f"{inbox.topic}[{n}]", n + 1
+            received[name] = inbox.snapshot()
+        return {
+            "node_id": self.node_id, "rig": self.config.rig, "schema_version": SCHEMA_VERSION,
+            "clock": "CLOCK_MONOTONIC (time.monotonic_ns)",
+            "sent": {t: {"messages": o.messages, "raw": o.raw, "bytes": o.bytes,
+                         "next_seq": o.seq} for t, o in sorted(outlets.items())},
+            "received": received,
+            "rtt": {str(n): r.summary() for n, r in sorted(rtt.items())},
+        }
+
+    def close(self) -> None:
+        """Undeclare everything and close the session; idempotent."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+            subs = [s for _, s in self._inboxes]
+            pubs = [o.publisher for o in self._outlets.values()]
+        for entity in (*subs, *pubs):
+            entity.undeclare()
+        self._session.close()
+
+    def __enter__(self) -> Link:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _poll_until(condition: Callable[[], bool], timeout_s: float, period_s: float = 0.005) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while True:
+        if condition():
+            return True
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(period_s)
