@@ -14,6 +14,11 @@ def select_channels(who: str, channels: Any, n_channels: int) -> np.ndarray:
     distinct ints in 0..n-1."""
     if channels is None:
         return np.arange(n_channels)
+    if isinstance(channels, int | np.integer) and not isinstance(channels, bool | np.bool_):
+        if not 0 <= channels < n_channels:
+            raise ChannelError(f"{who}: channel {int(channels)} out of range; "
+                               f"this board has channels 0..{n_channels - 1}")
+        return np.array([channels], dtype=np.int64)
     arr = np.atleast_1d(np.asarray(channels))
     if arr.ndim != 1 or (arr.size and arr.dtype.kind not in "iu"):
         raise ChannelError(f"{who}: channels must be ints in 0..{n_channels - 1}, "
@@ -23,7 +28,7 @@ def select_channels(who: str, channels: Any, n_channels: int) -> np.ndarray:
     if bad.size:
         raise ChannelError(f"{who}: channel {int(bad[0])} out of range; "
                            f"this board has channels 0..{n_channels - 1}")
-    if np.unique(arr).size != arr.size:
+    if len(set(arr.tolist())) != arr.size:
         raise ChannelError(f"{who}: channel selection {arr.tolist()} repeats a channel")
     return arr
 

@@ -82,6 +82,14 @@ def _rad_per_joint_count(model: EncoderModel) -> float:
 
 def _floor_cells(angle: np.ndarray, step: float) -> np.ndarray:
     """Largest k with k * step <= angle (k * step in float64, the inverse function's formula)."""
+    if angle.ndim == 0:  # the same steps in plain floats: 5x faster for one shaft per call
+        a = float(angle)
+        if not math.isfinite(a):
+            raise ValueRangeError(f"encoder: angle must be finite, got {a!r}")
+        n = math.floor(a / step)
+        n += (n + 1) * step <= a
+        n -= n * step > a
+        return np.int64(n)
     if not np.all(np.isfinite(angle)):
         raise ValueRangeError(f"encoder: angle must be finite, got {angle!r}")
     k = np.floor(angle / step).astype(np.int64)

@@ -8,8 +8,12 @@ write, so a `kill -9` of the process loses at most the last flush interval (plus
 scheduling delay), and what is on disk ends on a record boundary except if the kill hits that
 write. No fsync: a crash of the process is covered, a crash of the OS is not.
 
-If the thread falls behind by more than `max_pending` messages, new samples are dropped
-(counted in `dropped` and in the `brahma.run_end` metadata) instead of growing the queue.
+If the thread falls behind by more than `max_pending` messages, `overflow="drop"` (the
+default, for real-time loops) drops new samples (counted in `dropped` and in the
+`brahma.run_end` metadata) instead of growing the queue; `overflow="block"` (for offline runs
+faster than real time) makes `write_sample` wait for the thread instead.
+The thread yields the GIL every 16 messages, so a loop waking up waits for it at most that long
+(plus a chunk flush), not a whole interpreter switch interval (5 ms).
 """
 
 from __future__ import annotations
@@ -98,9 +102,13 @@ class RunLogWriter:
 
     def __init__(self, path: str | Path, metadata: Mapping[str, Any] | None = None, *,
                  flush_interval_s: float = 0.05, max_pending: int = 100_000,
-                 compression: str = "zstd") -> None:
+                 overflow: str = "drop", compression: str = "zstd") -> None:
         if not (flush_interval_s > 0 and math.isfinite(flush_interval_s)):
             raise LogError(f"flush_interval_s must be > 0, got {flush_interval_s!r}")
+        if not (isinstance(max_pending, int) and max_pending >= 1):
+            raise LogError(f"max_pending must be an int >= 1, got {max_pending!r}")
+        if overflow not in ("drop", "block"):
+            raise LogError(f"overflow must be 'drop' or 'block', got {overflow!r}")
         if compression not in _COMPRESSION:
             raise LogError(f"compression must be one of {sorted(_COMPRESSION)}, "
                            f"got {compression!r}")
@@ -108,7 +116,8 @@ class RunLogWriter:
                     (metadata or {}).items()}
         self.path = Path(path)
         self.flush_interval_s = float(flush_interval_s)
-        self.max_pending = int(max_pending)
+        self.max_pending = max_pending
+        self._block = overflow == "block"
         self.dropped = 0
         self._signals: dict[str, SignalHandle] = {}
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
@@ -146,7 +155,8 @@ class RunLogWriter:
 
     def write_sample(self, signal: SignalHandle | str, tick: int, t: float,
                      values: Any) -> bool:
-        """Queue one sample; False if it was dropped because the writer is behind."""
+        """Queue one sample; False if it was dropped because the writer is behind (see
+        `overflow`)."""
         self._check_open()
         handle = signal if isinstance(signal, SignalHandle) else self._signal(signal)
         try:
@@ -162,9 +172,13 @@ class RunLogWriter:
             raise LogError(f"signal {handle.name!r}: tick must be an int64 and t a float "
                            f"({exc})") from None
         if self._queue.qsize() >= self.max_pending:
-            with self._lock:
-                self.dropped += 1
-            return False
+            if not self._block:
+                with self._lock:
+                    self.dropped += 1
+                return False
+            while self._queue.qsize() >= self.max_pending:
+                self._check_open()  # a dead writer thread would never drain the queue
+                time.sleep(1e-4)
         self._queue.put((_SAMPLE, handle.index, time.time_ns(), payload))
         return True
 
@@ -225,7 +239,7 @@ class RunLogWriter:
         return self._mcap.register_channel(topic, "json", sid)
 
     def _run(self) -> None:
-        channels: list[int] = []
+        channels: list[int] = []  # mcap channel id per signal index
         written = 0
         try:
             next_flush = time.monotonic() + self.flush_interval_s
@@ -237,19 +251,12 @@ class RunLogWriter:
                 except queue.Empty:
                     item = None
                 if item is not None:
-                    kind = item[0]
-                    if kind == _SAMPLE:
-                        _, index, log_ns, payload = item
-                        self._mcap.add_message(channels[index], log_ns, payload, log_ns)
-                        written += 1
-                    elif kind == _JSON:
-                        _, channel, log_ns, payload = item
-                        self._mcap.add_message(channel, log_ns, payload, log_ns)
-                    elif kind == _REGISTER:
-                        channels.append(self._register(item[1]))
-                    else:
+                    if item[0] == _CLOSE:
                         self._finish(written, dropped=item[1])
                         return
+                    written += self._handle(item, channels)
+                    if written % 16 == 0:  # hand the GIL to the loop at a point we choose
+                        time.sleep(0)
                 now = time.monotonic()
                 if now >= next_flush:
                     self._mcap.flush()  # closes the chunk, then the sink's one os.write
@@ -260,6 +267,18 @@ class RunLogWriter:
                 self._sink.close()
             except OSError:
                 pass
+
+    def _handle(self, item: tuple, channels: list[int]) -> int:
+        """Write one queued item; 1 if it was a signal sample."""
+        if item[0] == _REGISTER:
+            channels.append(self._register(item[1]))
+            return 0
+        _, channel, log_ns, payload = item
+        if item[0] == _SAMPLE:
+            self._mcap.add_message(channels[channel], log_ns, payload, log_ns)
+            return 1
+        self._mcap.add_message(channel, log_ns, payload, log_ns)
+        return 0
 
     def _register(self, handle: SignalHandle) -> int:
         sid = self._mcap.register_schema(f"brahma_signal/{handle.name}", "ros1msg",

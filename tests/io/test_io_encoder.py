@@ -74,6 +74,15 @@ def test_vectorized():
     assert angle_to_counts(ENC, angles).tolist() == [-1, 0, 1, 2000]
 
 
+def test_scalar_and_array_paths_agree():
+    rng = np.random.default_rng(3)
+    k = rng.integers(-(2**40), 2**40, 2000)
+    angles = np.concatenate([counts_to_angle(ENC, k), rng.uniform(-1e5, 1e5, 2000),
+                             np.nextafter(counts_to_angle(ENC, k), -np.inf)])
+    scalar = [int(angle_to_counts(ENC, float(a))) for a in angles]
+    assert angle_to_counts(ENC, angles).tolist() == scalar
+
+
 def test_non_finite_angle():
     with pytest.raises(ValueRangeError):
         angle_to_counts(ENC, float("nan"))

@@ -157,6 +157,24 @@ def test_drops_are_counted_and_consistent(tmp_path):
     assert log.end == {**log.end, "samples_written": len(kept), "samples_dropped": w.dropped}
 
 
+def test_block_overflow_keeps_everything(tmp_path):
+    path = tmp_path / "r.mcap"
+    with RunLogWriter(path, max_pending=1, overflow="block") as w:
+        sig = w.add_signal("x", 1)
+        assert all(w.write_sample(sig, i, 0.0, i) for i in range(3000))
+    assert w.dropped == 0
+    assert read_log(path).signals["x"].ticks.tolist() == list(range(3000))
+
+
+@pytest.mark.parametrize(("kw", "match"), [
+    ({"max_pending": 0}, "max_pending"), ({"overflow": "wait"}, "overflow"),
+    ({"compression": "gzip"}, "compression"), ({"flush_interval_s": 0}, "flush_interval_s"),
+])
+def test_bad_writer_options(tmp_path, kw, match):
+    with pytest.raises(LogError, match=match):
+        RunLogWriter(tmp_path / "r.mcap", **kw)
+
+
 def test_export_csv_round_trips(tmp_path):
     path = write_reference(tmp_path / "run.mcap")
     paths = export_csv(path, tmp_path / "out")

@@ -39,8 +39,8 @@ class SimIpQuadrature(QuadratureBoard):
     def set_shaft_angle(self, channel: int, angle_rad: float) -> None:
         who = f"{self.name}.set_shaft_angle"
         ch = int(_checks.select_channels(who, channel, self.n_channels)[0])
-        angle = float(_checks.finite_values(who, angle_rad, 1, "rad")[0])
-        new = int(angle_to_counts(self.encoders[ch], angle))
+        new = int(angle_to_counts(self.encoders[ch], _checks.finite_values(who, angle_rad, 1,
+                                                                          "rad")[0]))
         if self._armed[ch]:
             self._index(ch, int(self._absolute[ch]), new)
         self._absolute[ch] = new
