@@ -133,13 +133,12 @@ def closed_loop_poles(params: AppendixCParameters | None = None, **motor) -> np.
     return np.sort_complex(np.linalg.eigvals(Acl))
 
 
-def discrete_closed_loop_poles(params: AppendixCParameters | None = None,
-                               **motor) -> np.ndarray:
-    """z-plane poles of the sampled loop: ZOH motor and the exact Appendix C law at Ts.
+def discrete_closed_loop_matrix(params: AppendixCParameters | None = None,
+                                **motor) -> np.ndarray:
+    """s_{k+1} = F s_k for the sampled loop: ZOH motor and the exact Appendix C law at Ts (r = 0).
 
-    State [θ_k, ω_k, θ_{k−1}, ∫e_{k−1}, e_{k−1}]; u_k = k_i ∫e_k + k_ω (θ_k − θ_{k−1})/Ts − k_θ θ_k
-    with ∫e_k = ∫e_{k−1} + Ts (e_k + e_{k−1})/2 and e_k = −θ_k (r = 0). ln(z)/Ts compares
-    with `closed_loop_poles`.
+    State s_k = [θ_k, ω_k, θ_{k−1}, ∫e_{k−1}, e_{k−1}]; u_k = k_i ∫e_k + k_ω (θ_k − θ_{k−1})/Ts
+    − k_θ θ_k with ∫e_k = ∫e_{k−1} + Ts (e_k + e_{k−1})/2 and e_k = −θ_k. No clamp (linear).
     """
     p = params or AppendixCParameters()
     ki, kw, kt = _feedback_gains(p)
@@ -147,7 +146,7 @@ def discrete_closed_loop_poles(params: AppendixCParameters | None = None,
     A, B = reduced_motor(**motor)
     M = expm(np.block([[A, B], [np.zeros((1, 3))]]) * Ts)
     Ad, Bd = M[:2, :2], M[:2, 2:]
-    # ∫e_k and u_k as rows acting on the state s_k
+    # ∫e_k and u_k as rows acting on s_k
     int_e = np.array([-Ts / 2, 0.0, 0.0, 1.0, Ts / 2])
     u = ki * int_e + np.array([kw / Ts - kt, 0.0, -kw / Ts, 0.0, 0.0])
     F = np.zeros((5, 5))
@@ -156,4 +155,11 @@ def discrete_closed_loop_poles(params: AppendixCParameters | None = None,
     F[2, 0] = 1.0
     F[3] = int_e
     F[4, 0] = -1.0
-    return np.linalg.eigvals(F)
+    return F
+
+
+def discrete_closed_loop_poles(params: AppendixCParameters | None = None,
+                               **motor) -> np.ndarray:
+    """z-plane poles of `discrete_closed_loop_matrix`; ln(z)/Ts compares with
+    `closed_loop_poles`."""
+    return np.linalg.eigvals(discrete_closed_loop_matrix(params, **motor))

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import control
 import numpy as np
 import pinocchio as pin
+import scipy.linalg
 
 from brahma.control.linear_model import LinearModel, make_linear_model
 from brahma.errors import ConfigError
@@ -91,37 +92,48 @@ def rank_report(model: LinearModel, rtol: float = 1e-10) -> dict:
       with singular values below rtol * sigma_max counted as zero. Badly scaled models (the
       19:1 gear, tiny link inertias, poles from -0.005 to -200 rad/s) make A^(n-1) overflow
       the others, so this test under-reports;
-    - scaled Kalman: the same on A/rho(A), B/|B|, C/|C| (a time and unit rescaling, which does
-      not change the ranks mathematically);
-    - PBH: the smallest relative singular value of [A - lambda I, B] and [A - lambda I; C]
-      over the eigenvalues lambda of A; full rank if above rtol.
+    - scaled Kalman: the same after rescaling, which does not change the ranks mathematically:
+      the states balanced (scipy's `matrix_balance`, a diagonal similarity), time by the
+      spectral radius rho(A), and each input column and output row to unit norm;
+    - PBH on the rescaled system: the smallest relative singular value of [A - lambda I, B]
+      and [A - lambda I; C] over the eigenvalues lambda of A; full rank if above rtol.
     """
-    A, B, C = model.A, model.B, model.C
     n = model.n
-    eig = np.linalg.eigvals(A)
-    rho = float(np.max(np.abs(eig))) or 1.0
-    As = A / rho
-    Bs = B / np.linalg.norm(B, 2)
-    Cs = C / np.linalg.norm(C, 2)
-    tests = {
-        "controllability": (control.ctrb(A, B), control.ctrb(As, Bs),
-                            lambda lam: np.hstack([A - lam * np.eye(n), B])),
-        "observability": (control.obsv(A, C), control.obsv(As, Cs),
-                          lambda lam: np.vstack([A - lam * np.eye(n), C])),
-    }
+    Ab, T = scipy.linalg.matrix_balance(model.A, permute=False)
+    t = np.diag(T)
+    A, B, C = model.A, model.B, model.C
+    rho = float(np.max(np.abs(np.linalg.eigvals(A)))) or 1.0
+    As = Ab / rho
+    Bs = B / t[:, None]
+    Bs /= np.linalg.norm(Bs, axis=0)
+    Cs = C * t[None, :]
+    Cs /= np.linalg.norm(Cs, axis=1)[:, None]
+    eig = np.linalg.eigvals(As)
+    with np.errstate(over="ignore", invalid="ignore"):  # unscaled powers of A may overflow
+        tests = {
+            "controllability": (control.ctrb(A, B), control.ctrb(As, Bs),
+                                lambda lam: np.hstack([As - lam * np.eye(n), Bs])),
+            "observability": (control.obsv(A, C), control.obsv(As, Cs),
+                              lambda lam: np.vstack([As - lam * np.eye(n), Cs])),
+        }
     out: dict = {"n": n, "rtol": rtol, "spectral_radius": rho}
     for key, (M, Ms, pbh) in tests.items():
-        s = np.linalg.svd(M, compute_uv=False)
-        ss = np.linalg.svd(Ms, compute_uv=False)
         pbh_min = min(_relative_min_sv(pbh(lam)) for lam in eig)
-        out[key] = {"rank_numpy_default": int(np.linalg.matrix_rank(M)),
-                    "rank_rtol": int(np.sum(s > rtol * s[0])),
-                    "sigma_max": float(s[0]), "sigma_min": float(s[-1]),
-                    "scaled_rank_rtol": int(np.sum(ss > rtol * ss[0])),
-                    "scaled_sigma_max": float(ss[0]), "scaled_sigma_min": float(ss[-1]),
-                    "pbh_min_relative_sigma": float(pbh_min),
-                    "pbh_full_rank": bool(pbh_min > rtol)}
+        r = out[key] = {**_kalman(M, rtol, ""), **_kalman(Ms, rtol, "scaled_")}
+        r["rank_numpy_default"] = int(np.linalg.matrix_rank(M)) if np.all(np.isfinite(M)) \
+            else None
+        r.update(pbh_min_relative_sigma=float(pbh_min), pbh_full_rank=bool(pbh_min > rtol))
     return out
+
+
+def _kalman(M: np.ndarray, rtol: float, prefix: str) -> dict:
+    """Rank with a relative tolerance and the singular-value range (None if A^k overflowed)."""
+    if not np.all(np.isfinite(M)):
+        return {f"{prefix}rank_rtol": None, f"{prefix}sigma_max": None,
+                f"{prefix}sigma_min": None}
+    s = np.linalg.svd(M, compute_uv=False)
+    return {f"{prefix}rank_rtol": int(np.sum(s > rtol * s[0])),
+            f"{prefix}sigma_max": float(s[0]), f"{prefix}sigma_min": float(s[-1])}
 
 
 def _relative_min_sv(M: np.ndarray) -> float:
