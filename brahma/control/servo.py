@@ -160,14 +160,17 @@ class ServoController:
         return self._saturate(v, v)
 
     def derivative(self, x: np.ndarray, theta_ref: np.ndarray, z: np.ndarray,
-                   out: np.ndarray | None = None) -> np.ndarray:
-        """dz/dt = θ_ref − E x (Eq. 4.4), with the anti-windup correction if enabled."""
+                   out: np.ndarray | None = None, work: ServoState | None = None) -> np.ndarray:
+        """dz/dt = θ_ref − E x (Eq. 4.4), with the anti-windup correction if enabled.
+
+        `work`: a `create_state()` whose buffers the anti-windup may use (else allocated).
+        """
         dz = np.empty(self.m) if out is None else out
         np.matmul(self.E, x, out=dz)
         np.subtract(theta_ref, dz, out=dz)
         if self.anti_windup != "none":
             g = self._gains
-            w = ServoState.zeros(self.m)
+            w = ServoState.zeros(self.m) if work is None else work
             self._command(g, x, z, w.v, w.tmp)
             self._correct(g, w.v, dz, 1.0, w)
         return dz
