@@ -12,8 +12,9 @@ If the thread falls behind by more than `max_pending` messages, `overflow="drop"
 default, for real-time loops) drops new samples (counted in `dropped` and in the
 `brahma.run_end` metadata) instead of growing the queue; `overflow="block"` (for offline runs
 faster than real time) makes `write_sample` wait for the thread instead.
-The thread yields the GIL every 16 messages, so a loop waking up waits for it at most that long
-(plus a chunk flush), not a whole interpreter switch interval (5 ms).
+The thread yields the GIL every 16 messages, so a loop waking up usually waits for it no longer
+than 16 messages' work or one chunk flush, rather than an interpreter switch interval (5 ms);
+`bench/bench_logs_write.py` measures the caller's cost.
 """
 
 from __future__ import annotations
@@ -124,7 +125,10 @@ class RunLogWriter:
         self._error: BaseException | None = None
         self._closed = False
         self._lock = threading.Lock()
-        self._sink = _AppendSink(self.path)
+        try:
+            self._sink = _AppendSink(self.path)
+        except OSError as exc:
+            raise LogError(f"cannot create run log {self.path}: {exc}") from None
         self._mcap = Writer(self._sink, chunk_size=4 * 1024 * 1024,
                             compression=_COMPRESSION[compression])
         self._mcap.start(profile="", library=f"brahma {__version__}")

@@ -175,6 +175,11 @@ def test_bad_writer_options(tmp_path, kw, match):
         RunLogWriter(tmp_path / "r.mcap", **kw)
 
 
+def test_unwritable_path(tmp_path):
+    with pytest.raises(LogError, match="cannot create run log"):
+        RunLogWriter(tmp_path / "no_such_dir" / "r.mcap")
+
+
 def test_export_csv_round_trips(tmp_path):
     path = write_reference(tmp_path / "run.mcap")
     paths = export_csv(path, tmp_path / "out")
