@@ -83,6 +83,13 @@ class FingerFrames:
         return np.stack([self.T[..., f, :3, 3] for f, _ in _JOINT_AXES], axis=-2)
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b over the last axis (np.cross has a large overhead on small arrays)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 def _angles(q: np.ndarray) -> np.ndarray:
     q = np.asarray(q, dtype=float)
     if q.shape[-1:] != (4,):
@@ -127,7 +134,7 @@ def frames_jacobian(fr: FingerFrames, *, wrist: bool = False) -> np.ndarray:
     first = 0 if wrist else WRIST_JOINTS
     z = fr.axes[..., first:, :]
     r = fr.tip[..., None, :] - fr.origins[..., first:, :]
-    return np.concatenate([np.cross(z, r), z], axis=-1).swapaxes(-1, -2)
+    return np.concatenate([_cross(z, r), z], axis=-1).swapaxes(-1, -2)
 
 
 def jacobian(finger: Finger, q: np.ndarray, theta1: float | np.ndarray = 0.0,
@@ -147,17 +154,17 @@ def frames_jacobian_dot_qdot(fr: FingerFrames, qd: np.ndarray) -> np.ndarray:
     o = fr.origins[..., WRIST_JOINTS:, :]
     p = fr.tip
     w = z * qd[..., :, None]                 # ω_k contributions z_k θ̇_k
-    p_dot = np.cross(w, p[..., None, :] - o).sum(axis=-2)
+    p_dot = _cross(w, p[..., None, :] - o).sum(axis=-2)
     lin = np.zeros(p.shape)
     ang = np.zeros(p.shape)
     omega = np.zeros(p.shape)                # angular velocity of the body before joint k
     o_dot = np.zeros(p.shape)                # velocity of the point o_k on that body
     for k in range(4):
         if k > 0:
-            o_dot = o_dot + np.cross(omega, o[..., k, :] - o[..., k - 1, :])
-        z_dot = np.cross(omega, z[..., k, :])
-        lin += qd[..., k, None] * (np.cross(z_dot, p - o[..., k, :])
-                                   + np.cross(z[..., k, :], p_dot - o_dot))
+            o_dot = o_dot + _cross(omega, o[..., k, :] - o[..., k - 1, :])
+        z_dot = _cross(omega, z[..., k, :])
+        lin += qd[..., k, None] * (_cross(z_dot, p - o[..., k, :])
+                                   + _cross(z[..., k, :], p_dot - o_dot))
         ang += qd[..., k, None] * z_dot
         omega = omega + w[..., k, :]
     return np.concatenate([lin, ang], axis=-1)
