@@ -22,17 +22,8 @@ import numpy as np
 
 from brahma.errors import ConfigError
 from brahma.model import lagrange_generated as gen
+from brahma.model.kinematics import frames
 from brahma.model.params import FINGERS, HandModel
-
-
-def _rot_x(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def _rot_y(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
 @dataclass(frozen=True)
@@ -49,9 +40,9 @@ class FingerDynamics:
 
 def flexion_plane_rotation(hand: HandModel, finger: str, theta3: float = 0.0) -> np.ndarray:
     """R_03 (R_03' for the thumb): orientation of the flexion plane's frame in the palm frame,
-    Rot_y(θ3 + ϕm) (Eq. 2.5) then Rot_x(ϕp) (Eq. 2.6)."""
-    f = hand.fingers[finger]
-    return _rot_y(theta3 + f.phi_m) @ _rot_x(f.phi_p)
+    Rot_y(θ3 + ϕm) (Eq. 2.5) then Rot_x(ϕp) (Eq. 2.6), wrist fixed."""
+    fr = frames(hand.fingers[finger], np.array([theta3, 0.0, 0.0, 0.0]))
+    return fr["3'"][:3, :3]
 
 
 def finger_dynamics(hand: HandModel, finger: str = "IV", theta3: float = 0.0,
