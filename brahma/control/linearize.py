@@ -182,7 +182,7 @@ def table_3_1_analysis(hand: HandModel | None = None) -> dict:
         r1, r2 = THESIS_TABLE_3_1[key]
         bd, kd = -(r1 + r2), r1 * r2
         result[key] = {
-            "inertia_joint": D, "link_inertia_joint": link_inertia,
+            "inertia_joint": D, "link_inertia_joint": link_inertia, "motor_inertia": d.inertia,
             "reflected_motor_inertia_joint": k_refl * d.inertia,
             "damping_joint": B, "electrical_damping_joint": k_refl * d.electrical_damping,
             "gravity_stiffness_joint": K,
