@@ -104,23 +104,35 @@ def start_grid(finger: Finger) -> np.ndarray:
     return np.hstack([np.zeros((len(g), 1)), g])
 
 
+def k2_start(finger: Finger) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Start-posture grid, each one's path margin, and the chosen start (largest margin)."""
+    grid = start_grid(finger)
+    margins = path_margin(finger, grid, in_plane_displacement(finger, *K2_DISPLACEMENT),
+                          K2_ROTATION)
+    return grid, margins, grid[np.argmax(margins)]
+
+
+def k2_targets(finger: Finger, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray,
+                                                          list[ik.Target]]:
+    """Path parameter s(t), commanded tip rotations and the IK targets at every sample."""
+    s = sigmoid(_time(), 0.0, 1.0, DURATION_S).position
+    fr0 = kin.frames(finger, q0)
+    p_cmd = fr0.tip + np.outer(s, in_plane_displacement(finger, *K2_DISPLACEMENT))
+    z3 = fr0["3"][:3, 2]
+    R_cmd = Rotation.from_rotvec(np.outer(s * K2_ROTATION, z3)).as_matrix() @ fr0.rotation
+    return s, R_cmd, [ik.Target(position=p, rotation=R, weights=K2_WEIGHTS)
+                      for p, R in zip(p_cmd, R_cmd, strict=True)]
+
+
 def run_k2(finger: Finger) -> dict:
     """Choose the start posture, command the straight tip path, and solve the IK at 1 kHz."""
-    grid = start_grid(finger)
-    d = in_plane_displacement(finger, *K2_DISPLACEMENT)
-    margins = path_margin(finger, grid, d, K2_ROTATION)
-    q0 = grid[np.argmax(margins)]
+    grid, margins, q0 = k2_start(finger)
     d_thesis = in_plane_displacement(finger, *THESIS_K2[:2])
     thesis_margins = path_margin(finger, grid, d_thesis, THESIS_K2[2])
 
     t = _time()
-    s = sigmoid(t, 0.0, 1.0, DURATION_S).position
-    fr0 = kin.frames(finger, q0)
-    z3 = fr0["3"][:3, 2]
-    p_cmd = fr0.tip + np.outer(s, d)
-    R_cmd = Rotation.from_rotvec(np.outer(s * K2_ROTATION, z3)).as_matrix() @ fr0.rotation
-    targets = [ik.Target(position=p, rotation=R, weights=K2_WEIGHTS)
-               for p, R in zip(p_cmd, R_cmd, strict=True)]
+    s, R_cmd, targets = k2_targets(finger, q0)
+    p_cmd = np.array([tg.position for tg in targets])
     traj = ik.solve_trajectory(finger, targets, q0, active=PLANAR)
 
     fr = kin.frames(finger, traj.q)
@@ -136,7 +148,7 @@ def run_k2(finger: Finger) -> dict:
         rotation=Rotation.from_rotvec(THESIS_K2[2] * fr_t["3"][:3, 2]).as_matrix()
         @ fr_t.rotation, weights=K2_WEIGHTS)
     thesis_try = ik.solve(finger, end_thesis, q_t)
-    return {"t": t, "s": s, "q0": q0, "d": d, "p_cmd": p_cmd, "traj": traj, "tip": fr.tip,
+    return {"t": t, "s": s, "q0": q0, "p_cmd": p_cmd, "traj": traj, "tip": fr.tip,
             "tip_err": np.linalg.norm(fr.tip - p_cmd, axis=1), "rot_err": rot_err,
             "phi": traj.q[:, 1:].sum(axis=1), "q_closed": q_closed,
             "margin": float(margins.max()), "n_grid": len(grid),

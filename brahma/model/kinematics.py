@@ -152,21 +152,18 @@ def frames_jacobian_dot_qdot(fr: FingerFrames, qd: np.ndarray) -> np.ndarray:
     qd = _angles(qd)
     z = fr.axes[..., WRIST_JOINTS:, :]
     o = fr.origins[..., WRIST_JOINTS:, :]
-    p = fr.tip
-    w = z * qd[..., :, None]                 # ω_k contributions z_k θ̇_k
-    p_dot = _cross(w, p[..., None, :] - o).sum(axis=-2)
-    lin = np.zeros(p.shape)
-    ang = np.zeros(p.shape)
-    omega = np.zeros(p.shape)                # angular velocity of the body before joint k
-    o_dot = np.zeros(p.shape)                # velocity of the point o_k on that body
-    for k in range(4):
-        if k > 0:
-            o_dot = o_dot + _cross(omega, o[..., k, :] - o[..., k - 1, :])
-        z_dot = _cross(omega, z[..., k, :])
-        lin += qd[..., k, None] * (_cross(z_dot, p - o[..., k, :])
-                                   + _cross(z[..., k, :], p_dot - o_dot))
-        ang += qd[..., k, None] * z_dot
-        omega = omega + w[..., k, :]
+    r = fr.tip[..., None, :] - o             # axis points to the tip
+    w = z * qd[..., :, None]                 # z_k θ̇_k
+    omega = np.cumsum(w, axis=-2) - w        # ω of the body before joint k (palm: 0)
+    # ȯ_k: o_k and o_(k-1) both lie on the body between joints k-1 and k
+    o_dot = np.zeros_like(o)
+    o_dot[..., 1:, :] = np.cumsum(_cross(omega[..., 1:, :], o[..., 1:, :] - o[..., :-1, :]),
+                                  axis=-2)
+    p_dot = _cross(w, r).sum(axis=-2)
+    z_dot = _cross(omega, z)
+    lin = (qd[..., :, None] * (_cross(z_dot, r) + _cross(z, p_dot[..., None, :] - o_dot))
+           ).sum(axis=-2)
+    ang = (qd[..., :, None] * z_dot).sum(axis=-2)
     return np.concatenate([lin, ang], axis=-1)
 
 
