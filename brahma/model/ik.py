@@ -130,8 +130,8 @@ def solve(finger: Finger, target: Target, q0: np.ndarray | None = None, *,
           active: Sequence[bool] | None = None, options: IKOptions | None = None,
           theta1: float = 0.0, theta2: float = 0.0,
           raise_on_failure: bool = False) -> IKResult:
-    """Joint angles (theta3..theta6) putting the tip on `target`, starting from `q0` (default:
-    0 clipped to the limits). Joints with `active` False keep their q0 value."""
+    """Joint angles (theta3..theta6) putting the tip on `target`, starting from `q0` (default
+    0; clipped into the limits). Joints with `active` False keep their (clipped) q0 value."""
     opt = options or IKOptions()
     lo, hi = limits(finger)
     q = np.zeros(4) if q0 is None else np.asarray(q0, dtype=float)
