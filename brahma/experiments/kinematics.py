@@ -291,9 +291,9 @@ def _k2_output(out: ExperimentOutput, k2: dict) -> None:
     out.text(
         "**Sign of the task.** The thesis commands −60 mm in X, −60 mm in Y and −0.785 rad of "
         "orientation. In this project's frame 0 (Eq. 2.2-2.6 exactly: positive flexion turns x "
-        "towards +y) that end pose is outside the index finger's workspace from every start "
-        f"posture: of {k2['n_grid']} start postures on a {GRID}³ grid over the joint limits, "
-        f"{k2['n_reach_thesis']} can follow it (the best one leaves the limits by "
+        f"towards +y) the index finger cannot follow that motion: of {k2['n_grid']} start "
+        f"postures (θ3 = 0) on a {GRID}³ grid over the joint limits, {k2['n_reach_thesis']} "
+        "can follow it (on the best one's path a joint leaves its limits by "
         f"{-k2['thesis_margin']:.2f} rad), and the damped least-squares IK with all four "
         "joints free, started from that posture, ends "
         f"{tt.position_error * MM:.1f} mm from it (converged: {tt.converged}). The thesis's "
