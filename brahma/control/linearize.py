@@ -5,7 +5,8 @@ A and B are analytic (Pinocchio's ABA derivatives, `brahma.model.plant.jacobians
 finite differences are there to check them. Outputs: the joint angles, then the joint rates
 (the thesis's 12 angles + 12 rates for the 3-finger model); E selects the joint angles.
 Also here: controllability/observability ranks with their singular values, and the linearized
-roots of Table 3.1.
+roots of Table 3.1. The thesis's §4 model (from ADAMS) names its three fingers C, D and E (E
+hangs from the carpus like a thumb); the project's are III (middle), IV (index) and V (thumb).
 """
 
 from __future__ import annotations

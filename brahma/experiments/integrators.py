@@ -248,11 +248,12 @@ def _figures(out: ExperimentOutput, results: dict) -> None:
 
     fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharex=True, sharey=True)
     for ax, (key, res) in zip(axes.ravel(), results.items(), strict=False):
+        marks, styles = iter("osD^v"), iter(["-", "--", "-", ":", "-."])  # overlaps show
         for m in METHODS:
             rs = [r for r in res["runs"] if r["method"] == m]
             h = [r["h_ms"] for r in rs]
             e = [r["max_error_rad"] if r["stable"] else np.nan for r in rs]
-            line, = ax.semilogy(h, e, "o-", label=m)
+            line, = ax.semilogy(h, e, marker=next(marks), ls=next(styles), label=m)
             bad = [r["h_ms"] for r in rs if not r["stable"]]
             ax.semilogy(bad, [3.0] * len(bad), "x", color=line.get_color(), ms=9)
         ax.set_title(f"{key} (fastest pole {res['fastest_pole']:.0f} rad/s)")
@@ -301,6 +302,31 @@ def linearization_metrics(hand: HandModel) -> dict[str, Any]:
 
 
 def _linearization_report(out: ExperimentOutput, lm: dict) -> None:
+    m41 = lm["model_4_1"]
+    out.text("## The linearized 3-finger model of §4")
+    out.text(f"Fingers {', '.join(m41['fingers'])} with rigid coupling and reduced armature, "
+             f"linearized at rest hanging vertically (q0 = 0, u0 holding gravity): n = "
+             f"{m41['n']} states (angles, rates), m = {m41['m']} voltage inputs, p = {m41['p']} "
+             f"outputs (angles, rates); eigenvalues {m41['eigenvalues_real_min']:.4g} .. "
+             f"{m41['eigenvalues_real_max']:.3g} rad/s. The thesis's ADAMS model names the "
+             "fingers C, D and E (E hangs from the carpus like a thumb); we use III (middle), "
+             "IV (index) and V (thumb).")
+    rows = []
+    for key in ("controllability", "observability"):
+        r = m41["ranks"][key]
+        rows.append([key, r["rank_numpy_default"], f"{r['sigma_max']:.3g} .. "
+                     f"{r['sigma_min']:.3g}", r["scaled_rank_rtol"],
+                     f"{r['scaled_sigma_max']:.3g} .. {r['scaled_sigma_min']:.3g}",
+                     f"{r['pbh_min_relative_sigma']:.3g}",
+                     "full" if r["pbh_full_rank"] else "DEFICIENT"])
+    out.table(["test", "Kalman rank (numpy default tol.)", "singular values",
+               f"scaled Kalman rank (rtol {m41['ranks']['rtol']:g})", "scaled singular values",
+               "PBH min rel. sigma", "PBH"], rows)
+    out.text("The unscaled Kalman matrices are hopeless numerically (A^23 with poles from "
+             "-0.005 to -217 rad/s spans ~50 orders of magnitude), so numpy's rank under-counts; "
+             "after balancing the states and scaling time and the input/output columns the "
+             "Kalman ranks are full, and so is the PBH test: the model is controllable and "
+             "observable (trivially so for observability, since C = I).")
     t, th, an = lm["table_3_1"], lm["thesis_table_3_1"], lm["table_3_1_analysis"]
     v = an["vertical"]
     motor_ratio = v["thesis_motor_inertia_for_our_damping"] / v["motor_inertia"]

@@ -142,7 +142,7 @@ class PlantData:
         self.pin_data = model.pin_model.createData()
         self.xu = np.zeros(n + nj)  # [x; sat(u)]
         self.r = np.zeros(n + nj)  # [x'_affine; tau]
-        self.implicit: dict[float, tuple] = {}  # h -> (pin model, pin data, h K), see below
+        self.implicit: dict[float, tuple] = {}  # h -> (pin model, data, h K, buffer), see below
 
 
 def _check_choice(name: str, value: str, allowed: Sequence[str]) -> str:
@@ -329,8 +329,8 @@ def implicit_derivatives(model: PlantModel, data: PlantData, x: np.ndarray, u: n
         D, K = joint_linear_terms(model)
         pm = model.pin_model.copy()
         pm.armature = model.pin_model.armature + h * D + h * h * K
-        cached = data.implicit[h] = (pm, pm.createData(), h * K)
-    pm, pd, hK = cached
+        cached = data.implicit[h] = (pm, pm.createData(), h * K, np.zeros(len(K)))
+    pm, pd, hK, hKv = cached
     xu, r = data.xu, data.r
     xu[:n] = x
     applied_input(model, u, out=xu[n:])
@@ -339,7 +339,8 @@ def implicit_derivatives(model: PlantModel, data: PlantData, x: np.ndarray, u: n
         out = np.empty(n)
     out[:] = r[:n]
     tau = r[n:]
-    tau -= hK * x[L.v]
+    np.multiply(hK, x[L.v], out=hKv)
+    tau -= hKv
     out[L.v] = pin.aba(pm, pd, x[L.q], x[L.v], tau)
     return out
 

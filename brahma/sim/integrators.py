@@ -120,6 +120,14 @@ def zoh_matrices(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np
     return E[:n, :n].copy(), E[:n, n:].copy()
 
 
+def _runs(index: np.ndarray) -> list[slice]:
+    """Contiguous runs of a sorted index array, as slices (so updates need no gather/scatter)."""
+    if len(index) == 0:
+        return []
+    cuts = np.flatnonzero(np.diff(index) != 1) + 1
+    return [slice(int(r[0]), int(r[-1]) + 1) for r in np.split(index, cuts)]
+
+
 class ZeroOrderHold(FixedStep):
     """Split step: joint states by semi-implicit Euler with the drive torque of the current
     drive state; then the drive states exactly (matrix exponential) with the new joint states
@@ -129,52 +137,51 @@ class ZeroOrderHold(FixedStep):
 
     def __init__(self, system: Any, h: float, implicit: bool = False) -> None:
         super().__init__(system, h)
-        n, npos = system.n_states, system.n_positions
-        lin = np.asarray(system.linear_index, dtype=int)
+        n, npos, m = system.n_states, system.n_positions, system.n_inputs
+        lin = np.sort(np.asarray(system.linear_index, dtype=int))
         other = np.setdiff1d(np.arange(n), lin)
-        self._lin, self._other = lin, other
-        self._opos = other[other < npos]  # joint positions
-        self._orate = self._opos + npos  # their rates
-        self._orest = np.setdiff1d(other, self._opos)  # rates and other non-drive states
+        opos = other[other < npos]  # joint positions; their rates are opos + npos
+        self._rates = _runs(np.setdiff1d(other, opos))  # rates and other non-drive states
+        self._pos = [(s, slice(s.start + npos, s.stop + npos)) for s in _runs(opos)]
+        self._lin, k = [], 0
+        for sl in _runs(lin):
+            self._lin.append((sl, slice(k, k + sl.stop - sl.start)))
+            k += sl.stop - sl.start
         F, G = np.asarray(system.F), np.asarray(system.G)
-        B = np.hstack([F[np.ix_(lin, other)], G[lin]])
-        self._phi, self._gamma = zoh_matrices(F[np.ix_(lin, lin)], B, self.h)
+        phi, gamma = zoh_matrices(F[np.ix_(lin, lin)], np.hstack([F[np.ix_(lin, other)],
+                                                                   G[lin]]), self.h)
+        # z+ = P [x; u]: Phi on the drive columns, Gamma on the joint and input columns
+        self._P = np.zeros((len(lin), n + m))
+        self._P[:, lin] = phi
+        self._P[:, other] = gamma[:, : len(other)]
+        self._P[:, n:] = gamma[:, len(other):]
+        self._xu = np.zeros(n + m)
         self._z = np.zeros(len(lin))
-        self._z1 = np.zeros(len(lin))
-        self._tmp = np.zeros(len(lin))
-        self._w = np.zeros(len(other) + system.n_inputs)
-        self._ua = np.zeros(system.n_inputs)
-        self._a, self._b = np.zeros(len(self._orest)), np.zeros(len(self._orest))
-        self._dq, self._p = np.zeros(len(self._opos)), np.zeros(len(self._opos))
+        self._tmp = np.zeros(n)
+        self._n = n
         self._implicit = implicit
         if implicit:
             self.name = "zoh_implicit"
 
     def step(self, t: float, x: np.ndarray, u: np.ndarray) -> None:
-        h, s = self.h, self.system
+        h, s, tmp = self.h, self.system, self._tmp
         if self._implicit:
             f = s.implicit_derivatives(t, x, u, h, self._f)
         else:
             f = s.derivatives(t, x, u, self._f)
-        np.take(x, self._lin, out=self._z)
-        a, b, dq, p = self._a, self._b, self._dq, self._p
-        np.take(f, self._orest, out=a)  # joint part: semi-implicit Euler
-        a *= h
-        np.take(x, self._orest, out=b)
-        a += b
-        np.put(x, self._orest, a)
-        np.take(x, self._orate, out=dq)
-        dq *= h
-        np.take(x, self._opos, out=p)
-        dq += p
-        np.put(x, self._opos, dq)
-        no = len(self._other)  # drive part: exact with the new joint states held
-        np.take(x, self._other, out=self._w[:no])
-        s.applied_input(u, out=self._w[no:])
-        np.dot(self._phi, self._z, out=self._z1)
-        np.dot(self._gamma, self._w, out=self._tmp)
-        self._z1 += self._tmp
-        np.put(x, self._lin, self._z1)
+        for r in self._rates:  # joint part: semi-implicit Euler
+            np.multiply(f[r], h, out=tmp[r])
+            x[r] += tmp[r]
+        for p, r in self._pos:
+            np.multiply(x[r], h, out=tmp[p])
+            x[p] += tmp[p]
+        if self._lin:  # drive part: exact, with the new joint states and the input held
+            xu, n = self._xu, self._n
+            xu[:n] = x
+            s.applied_input(u, out=xu[n:])
+            np.dot(self._P, xu, out=self._z)
+            for sl, k in self._lin:
+                x[sl] = self._z[k]
 
 
 class Substepped(FixedStep):
