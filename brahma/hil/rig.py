@@ -1,0 +1,235 @@
+"""The rig configuration (TOML): which node provides each subsystem, and whether it is simulated
+or physical (thesis Fig. 1.1, §0 configurations), the rates and the link endpoints.
+
+    rig = load_rig("hybrid")              # a bundled rig, or a path to a .toml file
+    rig.provider("IV_theta5")             # -> "device_IV_theta5"
+"""
+
+from __future__ import annotations
+
+import re
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from brahma.errors import ConfigError
+from brahma.model.params import FINGERS, JOINTS
+from brahma.model.urdf import select_fingers
+
+RIGS_DIR = Path(__file__).parent / "rigs"
+SCHEMA_VERSION = 1
+ROLES = ("target", "controller", "device", "host")
+_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
+_ENDPOINT = re.compile(r"tcp/(127\.\d{1,3}\.\d{1,3}\.\d{1,3}|\[::1\]|localhost|[A-Za-z0-9.-]+)"
+                       r":(\d{1,5}|auto)")
+
+
+@dataclass(frozen=True)
+class Node:
+    name: str
+    role: str  # target | controller | device | host
+    endpoint: str  # "tcp/127.0.0.1:PORT", or "tcp/127.0.0.1:auto" (a free port at launch)
+
+
+@dataclass(frozen=True)
+class Rig:
+    """A validated rig: nodes, subsystem providers, rates, link budget."""
+
+    name: str
+    description: str
+    fingers: tuple[str, ...]
+    coupling: str  # plant coupling: rigid | flexible
+    base_hz: int
+    plant_divisor: int
+    controller_divisor: int
+    controller: str  # node name that runs the controller ("target": inside the target)
+    actuators: dict[str, str]  # joint name -> node name providing its actuator + sensor
+    nodes: dict[str, Node]
+    watchdog_periods: int  # controller periods without a command before the safe state
+    loss_threshold: float  # fraction of commands lost (over a window) before the safe state
+    path: Path | None
+
+    @property
+    def joint_names(self) -> list[str]:
+        return [f"{f}_{j}" for f in self.fingers for j in JOINTS]
+
+    @property
+    def controller_period(self) -> float:
+        return self.controller_divisor / self.base_hz
+
+    def provider(self, joint: str) -> str:
+        return self.actuators[joint]
+
+    def physical_joints(self) -> list[str]:
+        """Joints whose actuator is a device node (a physical motor or its stand-in)."""
+        return [j for j, n in self.actuators.items() if self.nodes[n].role == "device"]
+
+    def nodes_of(self, role: str) -> list[Node]:
+        return [n for n in self.nodes.values() if n.role == role]
+
+
+def _keys(table: Any, where: str, required: set[str], optional: set[str] = frozenset()) -> None:
+    if not isinstance(table, dict):
+        raise ConfigError(f"{where}: expected a table, got {type(table).__name__}")
+    missing, unknown = required - table.keys(), table.keys() - required - optional
+    if missing:
+        raise ConfigError(f"{where}: missing key(s) {sorted(missing)}")
+    if unknown:
+        raise ConfigError(f"{where}: unknown key(s) {sorted(unknown)}; "
+                          f"expected {sorted(required | optional)}")
+
+
+def _int(value: Any, where: str, lo: int = 1) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < lo:
+        raise ConfigError(f"{where}: expected an integer >= {lo}, got {value!r}")
+    return value
+
+
+def _rates(table: dict) -> tuple[int, int, int]:
+    _keys(table, "rates", {"base_hz", "plant_hz", "controller_hz"})
+    base = _int(table["base_hz"], "rates.base_hz")
+    divisors = []
+    for key in ("plant_hz", "controller_hz"):
+        hz = table[key]
+        if isinstance(hz, bool) or not isinstance(hz, (int, float)) or not hz > 0:
+            raise ConfigError(f"rates.{key}: expected a positive rate in Hz, got {hz!r}")
+        div = base / hz
+        if abs(div - round(div)) > 1e-9 or round(div) < 1:
+            raise ConfigError(f"rates.{key}: {hz} Hz is not the base rate {base} Hz divided by "
+                              f"an integer (base/{key} = {div:g})")
+        divisors.append(round(div))
+    return base, divisors[0], divisors[1]
+
+
+def _nodes(table: dict) -> dict[str, Node]:
+    if not isinstance(table, dict) or not table:
+        raise ConfigError("nodes: expected at least one [nodes.NAME] table")
+    nodes = {}
+    endpoints: dict[str, str] = {}
+    for name, spec in table.items():
+        where = f"nodes.{name}"
+        if not _NAME.fullmatch(name):
+            raise ConfigError(f"{where}: a node name is a letter then letters, digits or _")
+        _keys(spec, where, {"role", "endpoint"})
+        if spec["role"] not in ROLES:
+            raise ConfigError(f"{where}.role: expected one of {ROLES}, got {spec['role']!r}")
+        ep = spec["endpoint"]
+        if not isinstance(ep, str) or not _ENDPOINT.fullmatch(ep):
+            raise ConfigError(f"{where}.endpoint: expected 'tcp/HOST:PORT' or 'tcp/HOST:auto', "
+                              f"got {ep!r}")
+        port = ep.rsplit(":", 1)[1]
+        if port != "auto" and not 0 < int(port) < 65536:
+            raise ConfigError(f"{where}.endpoint: port {port} out of range 1..65535")
+        if port != "auto" and ep in endpoints:
+            raise ConfigError(f"{where}.endpoint: {ep} is already used by node "
+                              f"{endpoints[ep]!r}")
+        endpoints[ep] = name
+        nodes[name] = Node(name=name, role=spec["role"], endpoint=ep)
+    targets = [n for n in nodes.values() if n.role == "target"]
+    if len(targets) != 1:
+        raise ConfigError(f"nodes: expected exactly one node with role 'target', "
+                          f"got {len(targets)}")
+    return nodes
+
+
+def _actuators(entries: Any, joints: list[str], nodes: dict[str, Node],
+               target: str) -> dict[str, str]:
+    """Every joint's actuator is simulated in the target unless a [[actuators]] entry says
+    which device node provides it (a device node may drive several channels, like a
+    multi-axis drive). A joint wired twice is an error."""
+    wiring = dict.fromkeys(joints, target)
+    wired_by: dict[str, int] = {}
+    if not isinstance(entries, list):
+        raise ConfigError("actuators: expected a list of [[actuators]] tables")
+    for i, entry in enumerate(entries):
+        where = f"actuators[{i}]"
+        _keys(entry, where, {"joint", "node"})
+        joint, node = entry["joint"], entry["node"]
+        if joint not in wiring:
+            raise ConfigError(f"{where}.joint: {joint!r} is not a joint of this rig's fingers "
+                              f"(expected one of {joints})")
+        if node not in nodes:
+            raise ConfigError(f"{where}.node: unknown node {node!r}; nodes are {sorted(nodes)}")
+        if nodes[node].role != "device":
+            raise ConfigError(f"{where}.node: {node!r} has role {nodes[node].role!r}; "
+                              "an actuator is provided by a node with role 'device'")
+        if joint in wired_by:
+            raise ConfigError(f"{where}: joint {joint} is wired twice (also in "
+                              f"actuators[{wired_by[joint]}])")
+        wired_by[joint] = i
+        wiring[joint] = node
+    return wiring
+
+
+def parse_rig(data: dict, path: Path | None = None) -> Rig:
+    """Validate a parsed rig tree."""
+    _keys(data, "rig file", {"schema_version", "name", "plant", "rates", "controller", "nodes"},
+          {"description", "actuators", "link"})
+    if data["schema_version"] != SCHEMA_VERSION:
+        raise ConfigError(f"schema_version: expected {SCHEMA_VERSION}, "
+                          f"got {data['schema_version']!r}")
+    name = data["name"]
+    if not isinstance(name, str) or not _NAME.fullmatch(name):
+        raise ConfigError(f"name: expected an identifier, got {name!r}")
+    plant = data["plant"]
+    _keys(plant, "plant", {"fingers"}, {"coupling"})
+    if not isinstance(plant["fingers"], list):
+        raise ConfigError(f"plant.fingers: expected a list like ['III', 'IV', 'V'] "
+                          f"(of {FINGERS}), got {plant['fingers']!r}")
+    fingers = select_fingers(plant["fingers"])
+    coupling = plant.get("coupling", "flexible")
+    if coupling not in ("rigid", "flexible"):
+        raise ConfigError(f"plant.coupling: expected 'rigid' or 'flexible', got {coupling!r}")
+    base, plant_div, ctrl_div = _rates(data["rates"])
+    if plant_div != 1:
+        raise ConfigError("rates.plant_hz: the plant runs at the base rate (plant_hz = base_hz)")
+    nodes = _nodes(data["nodes"])
+    target = next(n.name for n in nodes.values() if n.role == "target")
+    ctrl = data["controller"]
+    _keys(ctrl, "controller", {"node"})
+    if ctrl["node"] not in nodes:
+        raise ConfigError(f"controller.node: unknown node {ctrl['node']!r}; "
+                          f"nodes are {sorted(nodes)}")
+    if nodes[ctrl["node"]].role not in ("target", "controller"):
+        raise ConfigError(f"controller.node: {ctrl['node']!r} has role "
+                          f"{nodes[ctrl['node']].role!r}; expected 'target' or 'controller'")
+    joints = [f"{f}_{j}" for f in fingers for j in JOINTS]
+    actuators = _actuators(data.get("actuators", []), joints, nodes, target)
+    unused = [n.name for n in nodes.values()
+              if n.role == "device" and n.name not in actuators.values()]
+    if unused:
+        raise ConfigError(f"nodes: device node(s) {unused} provide no actuator "
+                          "(add an [[actuators]] entry or remove the node)")
+    link = data.get("link", {})
+    _keys(link, "link", set(), {"watchdog_periods", "loss_threshold"})
+    watchdog = _int(link.get("watchdog_periods", 2), "link.watchdog_periods")
+    loss = link.get("loss_threshold", 0.2)
+    if isinstance(loss, bool) or not isinstance(loss, (int, float)) or not 0 < loss <= 1:
+        raise ConfigError(f"link.loss_threshold: expected a fraction in (0, 1], got {loss!r}")
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise ConfigError("description: expected a string")
+    return Rig(name=name, description=description, fingers=fingers, coupling=coupling,
+               base_hz=base, plant_divisor=plant_div, controller_divisor=ctrl_div,
+               controller=ctrl["node"], actuators=actuators, nodes=nodes,
+               watchdog_periods=watchdog, loss_threshold=float(loss), path=path)
+
+
+def bundled_rigs() -> list[str]:
+    return sorted(p.stem for p in RIGS_DIR.glob("*.toml"))
+
+
+def load_rig(name_or_path: str | Path) -> Rig:
+    """A bundled rig by name (`sil`, `classical`, `hybrid`, `prototyping`) or a TOML file."""
+    text = str(name_or_path)
+    path = RIGS_DIR / f"{text}.toml" if text in bundled_rigs() else Path(text)
+    try:
+        with path.open("rb") as fh:
+            data = tomllib.load(fh)
+    except FileNotFoundError as exc:
+        raise ConfigError(f"rig {text!r}: no such file, and not a bundled rig "
+                          f"({', '.join(bundled_rigs())})") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
+    return parse_rig(data, path)
