@@ -1,0 +1,402 @@
+"""The target process (spec §5.3-5.4, §6): plant and controller in real time on the executive,
+with the simulated boards between them, the parameter server, taps, the run log and the trace.
+
+    plant task (every base tick, 1 kHz)            controller task (every 4th tick, 250 Hz)
+      volts = DAC pins  (IP220)                       counts = counters (IP-Quadrature)
+      x += one fixed step with volts held             codes  = ServoNode(counts, theta_ref)
+      encoder shafts = motor angles                   DAC    = codes
+In synchronous mode (default) both run in one thread, the controller first at its ticks, so it
+reads the counts of the state at its own tick and its voltage acts over the next steps. In
+multi-task mode each is a thread with its own period (§6): which one runs first when both are
+released is up to the scheduler, and the lag of the counts it reads is measured (a Mailbox
+stamped with the tick of the plant state behind the counts).
+
+At every end (completed, stopped, fault, overrun) the executive's safe-state hook drives the DAC
+outputs to 0 V (boards deactivated, or faulted with the reason) and taps one last sample of the
+pin voltages and codes, so the log ends with what the outputs really were.
+
+    target = Target(Scenario(), TargetOptions(log_path="run.mcap"))
+    result = target.run(duration_s=10.0)      # or until target.request_stop()
+    print(result.summary())
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from brahma import __version__
+from brahma.hil.boards import SimBoardSet
+from brahma.hil.gain import GainDesign, design_gain
+from brahma.hil.logpump import LogPump
+from brahma.hil.plant_node import PlantNode, PlantNodeState
+from brahma.hil.scenario import Scenario, reference_value
+from brahma.hil.servo_node import ServoNode, ServoNodeState
+from brahma.hil.target_params import ParamSchedule, ParamsFile, default_values, param_specs
+from brahma.logs import RunLogWriter
+from brahma.model.params import HandModel, load_hand
+from brahma.model.plant import build_plant
+from brahma.rt import (
+    Executive,
+    ExecutiveConfig,
+    FunctionTask,
+    LagSummary,
+    Mailbox,
+    OverrunPolicy,
+    ParamServer,
+    RtSettings,
+    RunResult,
+    RunStatus,
+    TapSet,
+)
+
+PLANT_TAPS = ("joint_angle", "motor_angle", "voltage", "motor_torque")
+CONTROLLER_TAPS = ("reference", "measured_angle", "error", "command", "dac_code", "counts")
+TAP_UNITS = {"joint_angle": "rad", "motor_angle": "rad", "voltage": "V", "motor_torque": "N*m",
+             "reference": "rad", "measured_angle": "rad", "error": "rad", "command": "V",
+             "dac_code": "IP220 code", "counts": "counter reading"}
+TAP_DOC = {
+    "joint_angle": "true joint angles theta_c of the plant",
+    "motor_angle": "motor-shaft angles theta_m of the plant",
+    "voltage": "armature voltages applied (DAC pins, after the ±10 V limit)",
+    "motor_torque": "motor torques tau_m = Km Ia (Eq. 3.11)",
+    "reference": "theta_ref the controller tracks",
+    "measured_angle": "joint angles the controller computes from the counts (theta_m / eta)",
+    "error": "theta_ref - measured angle",
+    "command": "controller output u after saturation (V), before the DAC",
+    "dac_code": "IP220 codes written (12-bit offset binary, 2048 = 0 V)",
+    "counts": "quadrature counter readings the controller received",
+}
+
+
+@dataclass(frozen=True)
+class TargetOptions:
+    """How the target runs (what runs is the `Scenario`).
+
+    mode: "synchronous" (one thread) or "multitask" (a thread per task, §6).
+    realtime: False = as fast as possible (synchronous only; for tests and offline runs).
+    rt: the real-time settings to request (RtSettings.none() for none).
+    log_path, trace_path: the MCAP run log and the Perfetto/Chrome trace JSON (None: none).
+    trace_steps: steps kept per task in the trace (the last ones).
+    status_every_s: a one-line status on `out` this often (0: never).
+    tap_capacity: samples each tap's ring holds between two drains of the log pump.
+    log_drain_s: how often the log pump drains the taps in a real-time run.
+    """
+
+    mode: str = "synchronous"
+    realtime: bool = True
+    rt: RtSettings = field(default_factory=RtSettings)
+    overrun: OverrunPolicy = field(default_factory=OverrunPolicy)
+    log_path: Path | None = None
+    trace_path: Path | None = None
+    trace_steps: int = 10_000
+    status_every_s: float = 2.0
+    tap_capacity: int = 8192
+    log_drain_s: float = 0.02
+
+
+class ControllerTask:
+    """The controller's step: counters -> ServoNode -> DAC, with the parameters of the tick."""
+
+    name = "controller"
+
+    def __init__(self, node: ServoNode, state: ServoNodeState, boards: SimBoardSet,
+                 params: ParamServer, taps: TapSet, sensor_tick: Mailbox[int]) -> None:
+        self.node, self.state, self.boards, self.params = node, state, boards, params
+        self.sensor_tick = sensor_tick
+        self._k_version = params.version("K")
+        self.reference = np.zeros(node.m)
+        self.last_tick = -1
+        self._taps = [taps[n] for n in CONTROLLER_TAPS]
+
+    def step(self, tick: int, t: float) -> None:
+        snap = self.params.snapshot()
+        if snap.versions["K"] != self._k_version:
+            self.node.set_gains(snap["K"])
+            self._k_version = snap.versions["K"]
+        ref = reference_value(snap["reference.kind"], snap["reference.amplitude"], t,
+                              t0=snap["reference.t0"], period=snap["reference.period"],
+                              duty=snap["reference.duty"], omega=snap["reference.omega"])
+        self.reference[:] = ref
+        self.sensor_tick.read_at(tick)
+        counts = self.boards.read_counts()
+        codes = self.node.step(self.state, counts, ref, bool(snap["output.enable"]))
+        self.boards.write_codes(codes)
+        s = self.state
+        for tap, value in zip(self._taps, (ref, s.theta, s.error, s.u, codes, counts),
+                              strict=True):
+            tap.write(tick, t, value)
+        self.last_tick = tick
+
+
+class PlantTask:
+    """The plant's step: DAC pins -> one fixed step -> encoder shafts."""
+
+    name = "plant"
+
+    def __init__(self, node: PlantNode, state: PlantNodeState, boards: SimBoardSet,
+                 taps: TapSet, sensor_tick: Mailbox[int]) -> None:
+        self.node, self.state, self.boards = node, state, boards
+        self.sensor_tick = sensor_tick
+        self.last_tick = -1
+        self.gaps = 0  # ticks the plant did not step (skipped after overruns)
+        self._taps = [taps[n] for n in PLANT_TAPS]
+
+    def step(self, tick: int, t: float) -> None:
+        self.gaps += tick - self.last_tick - 1
+        node, st = self.node, self.state
+        volts = self.boards.dac_volts()
+        st.volts[:] = volts  # the input held over this step; the taps show the state at t
+        values = (node.joint_angles(st), node.motor_angles(st), node.applied_volts(st),
+                  node.motor_torques(st))
+        for tap, value in zip(self._taps, values, strict=True):
+            tap.write(tick, t, value)
+        node.step(st, t, volts)
+        self.boards.set_motor_angles(node.motor_angles(st))
+        self.sensor_tick.write(tick + 1, tick + 1)  # the counts now show the state at tick + 1
+        self.last_tick = tick
+
+
+@dataclass
+class TargetResult:
+    """A run's outcome: the executive's result plus what the target adds."""
+
+    run: RunResult
+    scenario: Scenario
+    substeps: int
+    lag: LagSummary | None
+    final_reference: np.ndarray
+    final_measured_error: np.ndarray  # reference - measured angle, last controller sample
+    final_joint_error: np.ndarray  # reference - true joint angle, last plant sample
+    log_path: Path | None
+    log_samples: int
+    log_lost: int
+    log_dropped: int
+    param_changes: int
+    trace_path: Path | None
+    trace_dropped: dict[str, int]
+    errors: list[str]
+
+    @property
+    def ok(self) -> bool:
+        return self.run.status in (RunStatus.COMPLETED, RunStatus.STOPPED) and not self.errors
+
+    def timing(self) -> dict[str, Any]:
+        """The timing statistics as a JSON-able dict (the log's final /timing record)."""
+        r = self.run
+        return {"kind": "summary", "status": r.status.value, "mode": r.mode,
+                "realtime": r.realtime, "ticks": r.ticks, "wall_s": r.wall_s, "cpu_s": r.cpu_s,
+                "cpu_share": r.cpu_share,
+                "tasks": {t.name: asdict(t) for t in r.reports()},
+                "rt": r.rt.lines(),
+                "fault": None if r.fault is None else {
+                    "task": r.fault.task, "tick": r.fault.tick, "message": r.fault.message},
+                "safe_state_errors": list(r.safe_state_errors),
+                "lag_ticks": None if self.lag is None else {
+                    str(k): v for k, v in self.lag.histogram.items()}}
+
+    def summary(self) -> str:
+        """The printed summary: timing per task, RT settings, lag, tracking, outputs."""
+        r, sc = self.run, self.scenario
+        lines = [f"brahma target: {r.status.value} after {r.ticks} ticks "
+                 f"({r.ticks * r.base_period_s:.3f} s simulated, wall {r.wall_s:.3f} s); "
+                 f"{r.mode}, {'real time' if r.realtime else 'as fast as possible'}; "
+                 f"plant {sc.base_rate_hz:g} Hz ({sc.integrator}, {self.substeps} substep(s)), "
+                 f"controller {sc.base_rate_hz / sc.controller_divisor:g} Hz",
+                 r.table()]
+        if self.lag is not None:
+            lines.append(f"lag of the plant state behind the counts the controller read "
+                         f"(ticks: reads): {self.lag.histogram}")
+        lines.append(f"tracking at the end: max |ref - measured| "
+                     f"{_maxabs(self.final_measured_error):.3g} rad, max |ref - joint| "
+                     f"{_maxabs(self.final_joint_error):.3g} rad (max |ref| "
+                     f"{_maxabs(self.final_reference):.3g} rad)")
+        if self.log_path is not None:
+            lines.append(f"log {self.log_path}: {self.log_samples} samples, "
+                         f"{self.log_lost} lost (overwritten in a tap), {self.log_dropped} "
+                         f"dropped (writer behind), {self.param_changes} parameter changes "
+                         f"after the initial values")
+        if self.trace_path is not None:
+            lines.append(f"trace {self.trace_path} (steps dropped from the ring: "
+                         f"{self.trace_dropped})")
+        if r.fault is not None and r.fault.traceback:
+            lines.append(r.fault.traceback.rstrip())
+        lines.extend(f"error: {e}" for e in self.errors)
+        return "\n".join(lines)
+
+
+def _maxabs(a: np.ndarray) -> float:
+    return float(np.max(np.abs(a))) if np.size(a) else 0.0
+
+
+class Target:
+    """Builds the rig for a scenario and runs it (module docstring). One run per object."""
+
+    def __init__(self, scenario: Scenario | None = None, options: TargetOptions | None = None,
+                 *, hand: HandModel | None = None, params_file: ParamsFile | None = None,
+                 out: TextIO | None = None) -> None:
+        self.scenario = sc = scenario or Scenario()
+        self.options = opt = options or TargetOptions()
+        self.out = out or sys.stderr
+        self.hand = hand or load_hand()
+        self.design: GainDesign = design_gain(self.hand, sc.fingers, sc.eigenvalues,
+                                              sc.posture)
+        model = build_plant(self.hand, sc.fingers, coupling=sc.coupling, armature=sc.armature,
+                            posture=sc.posture)
+        self.joint_names = model.joint_names
+        m = len(self.joint_names)
+        self.plant = PlantNode(model, sc.base_period_s, sc.integrator, sc.substeps)
+        self.servo = ServoNode(self.design.K, self.design.E, self.plant.encoder,
+                               sc.controller_period_s)
+        self.boards = SimBoardSet(m, self.plant.encoder)
+        self.params = ParamServer()
+        initial = default_values(sc, self.joint_names, self.design.K)
+        if params_file is not None:
+            initial.update(params_file.initial)
+        for name, spec in param_specs(m).items():
+            self.params.declare(name, spec, initial[name])
+        self.schedule = ParamSchedule(self.params, params_file.schedule if params_file else (),
+                                      sc.base_rate_hz)
+        self.taps = TapSet()
+        for name in (*PLANT_TAPS, *CONTROLLER_TAPS):
+            self.taps.add(name, (m,), capacity=opt.tap_capacity)
+        self._sensor_tick: Mailbox[int] = Mailbox("sensor tick", initial=0, initial_tick=0)
+        self._plant_state = self.plant.create_state()
+        self._servo_state = self.servo.create_state()
+        self.controller_task = ControllerTask(self.servo, self._servo_state, self.boards,
+                                              self.params, self.taps, self._sensor_tick)
+        self.plant_task = PlantTask(self.plant, self._plant_state, self.boards, self.taps,
+                                    self._sensor_tick)
+        self.executive = Executive(ExecutiveConfig(
+            base_rate_hz=sc.base_rate_hz, mode=opt.mode, realtime=opt.realtime,  # type: ignore[arg-type]
+            overrun=opt.overrun, rt=opt.rt,
+            trace_capacity=opt.trace_steps if opt.trace_path is not None else 0),
+            params=self.params)
+        self.executive.add_task(self.controller_task, divisor=sc.controller_divisor)
+        self.executive.add_task(self.plant_task)
+        self.executive.add_boundary_hook(self.schedule)
+        self._pump: LogPump | None = None
+        if not opt.realtime:  # as fast as possible: the executive drains the taps itself
+            drain_every = max(1, min(opt.tap_capacity // 2, 256))
+            self.executive.add_task(FunctionTask("log", self._drain), divisor=drain_every)
+        self.executive.add_safe_state(self._safe_state)
+        self._ran = False
+        self._stop_requested = threading.Event()
+
+    # ---- control
+    def request_stop(self) -> None:
+        """End the run after the current tick (safe from signal handlers and other threads)."""
+        self._stop_requested.set()
+        self.executive.request_stop()
+
+    def metadata(self) -> dict[str, Any]:
+        """The run log's metadata record."""
+        sc, opt = self.scenario, self.options
+        return {
+            "program": f"brahma target {__version__}", "scenario": asdict(sc),
+            "joints": list(self.joint_names), "substeps": self.plant.substeps,
+            "mode": opt.mode, "realtime": opt.realtime,
+            "controller": {"design": "eigenstructure assignment (Eq. 4.12-4.15) on the rigid, "
+                                     "reduced-armature linear model",
+                           "eigenvalues": [str(v) for v in self.design.eigenvalues.real],
+                           "cond_V": self.design.cond_V, "Ts_s": sc.controller_period_s},
+            "boards": self.boards.slots(), "channels": self.boards.channel_map(),
+            "taps": {n: {"unit": TAP_UNITS[n], "doc": TAP_DOC[n]} for n in self.taps.names()},
+            "schedule_ticks": self.schedule.ticks,
+        }
+
+    def run(self, duration_s: float | None = None) -> TargetResult:
+        """Run for `duration_s` (None: until `request_stop`, e.g. from a signal handler)."""
+        if self._ran:
+            raise RuntimeError("a Target runs once; build a new one")
+        self._ran = True
+        opt = self.options
+        writer = None
+        if opt.log_path is not None:
+            writer = RunLogWriter(opt.log_path, self.metadata(),
+                                  overflow="drop" if opt.realtime else "block")
+        fields = dict.fromkeys(self.taps.names(), self.joint_names)
+        self._pump = pump = LogPump(self.taps, writer, self.params,
+                                    self.executive.config.base_period_s, fields)
+        errors: list[str] = []
+        result: RunResult | None = None
+        try:
+            if writer is not None:
+                for name in self.params.names():  # the initial values, as version 0 at tick 0
+                    writer.write_param(name, 0, 0, self.params.get(name), t=0.0)
+            self.boards.set_motor_angles(self.plant.motor_angles(self._plant_state))
+            self.boards.bring_up()  # counters read 0 at the initial shafts
+            self.schedule.prime()
+            pump.start(opt.log_drain_s, self._status if opt.status_every_s > 0 else None,
+                       opt.status_every_s, drain=opt.realtime)
+            if self._stop_requested.is_set():
+                self.executive.request_stop()
+            result = self.executive.run(duration_s=duration_s)
+        finally:
+            try:
+                pump.stop()
+            except Exception as exc:
+                errors.append(f"log pump: {exc}")
+            if pump.error is not None:
+                errors.append(f"log pump: {pump.error!r}")
+            self.boards.shut_down()
+            target_result = None if result is None else self._result(result, pump, errors)
+            if writer is not None:
+                try:
+                    if target_result is not None:
+                        writer.write_timing(target_result.timing())
+                    writer.close()
+                except Exception as exc:
+                    errors.append(f"run log: {exc}")
+        if opt.trace_path is not None and result.trace is not None:
+            result.trace.write_json(opt.trace_path)
+        return target_result
+
+    # ---- internals
+    def _drain(self, tick: int, t: float) -> None:
+        if self._pump is not None:
+            self._pump.drain()
+
+    def _safe_state(self, status: RunStatus) -> None:
+        """Outputs to 0 V, then tap the pins, so the log ends with the real output values."""
+        reason = None if status in (RunStatus.COMPLETED, RunStatus.STOPPED) else \
+            f"run ended with status {status.value}"
+        self.boards.safe_state(reason)
+        tick = max(self.plant_task.last_tick, self.controller_task.last_tick) + 1
+        t = tick * self.executive.config.base_period_s
+        self.taps["voltage"].write(tick, t, self.boards.dac_volts())
+        self.taps["dac_code"].write(tick, t, self.boards.dac_codes())
+
+    def _status(self) -> None:
+        st = self._servo_state
+        pump = self._pump
+        tick = self.plant_task.last_tick
+        log = ""
+        if pump is not None and pump.writer is not None:
+            log = (f"  log {sum(pump.samples.values())} samples ({sum(pump.lost.values())} "
+                   f"lost, {pump.dropped} dropped)")
+        print(f"[target] t {tick * self.scenario.base_period_s:8.2f} s  tick {tick:>8}  "
+              f"skipped {self.plant_task.gaps:>5}  |ref-meas| max {_maxabs(st.error):.2e} rad"
+              f"  |u| max {_maxabs(st.u):5.2f} V{log}", file=self.out, flush=True)
+
+    def _result(self, run: RunResult, pump: LogPump, errors: list[str]) -> TargetResult:
+        if run.safe_state_errors:
+            errors.extend(f"safe state: {e}" for e in run.safe_state_errors)
+        ref = self.controller_task.reference.copy()
+        joint = self.taps["joint_angle"]
+        last_joint = joint.read_since(max(0, joint.count - 1)).values
+        joint_err = ref - last_joint[-1] if len(last_joint) else np.zeros(0)
+        return TargetResult(
+            run=run, scenario=self.scenario, substeps=self.plant.substeps,
+            lag=self._sensor_tick.lag_summary(), final_reference=ref,
+            final_measured_error=self._servo_state.error.copy(), final_joint_error=joint_err,
+            log_path=self.options.log_path, log_samples=sum(pump.samples.values()),
+            log_lost=sum(pump.lost.values()), log_dropped=pump.dropped,
+            param_changes=pump.param_changes, trace_path=self.options.trace_path,
+            trace_dropped={} if run.trace is None else run.trace.dropped(), errors=errors)
+
