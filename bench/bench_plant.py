@@ -30,7 +30,7 @@ from brahma.model.params import load_hand
 from brahma.sim.integrators import make_integrator
 from brahma.sim.scenario import run_bdf
 
-METHODS = ("semi_implicit_euler", "rk4", "zoh_implicit")
+METHODS = ("semi_implicit_euler", "rk4", "zoh", "imex_midpoint")
 
 
 class DecoupledBaseline:

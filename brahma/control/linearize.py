@@ -22,6 +22,7 @@ from brahma.control.linear_model import LinearModel, make_linear_model
 from brahma.errors import ConfigError
 from brahma.model import plant as pl
 from brahma.model.params import HandModel, load_hand
+from brahma.model.plant_implicit import joint_linear_terms
 
 THESIS_TABLE_3_1 = {"vertical": [-0.096, -93.634], "horizontal": [-0.002, -93.535]}
 # Which operating point is "horizontal": the palm facing down (gravity along -y0) with the
@@ -177,7 +178,7 @@ def table_3_1_analysis(hand: HandModel | None = None) -> dict:
         k_refl = d.ratio * d.transmission  # eta^2 eps
         pm = plant.pin_model
         D = float(pin.crba(pm, pm.createData(), lin.q0)[0, 0])  # includes the armature
-        B = float(pl.joint_linear_terms(plant)[0][0])
+        B = float(joint_linear_terms(plant)[0][0])
         K = float(-lin.model.A[1, 0] * D)
         link_inertia = D - k_refl * d.inertia
         r1, r2 = THESIS_TABLE_3_1[key]

@@ -8,7 +8,8 @@ switching times lie on a 20 ms grid, so that every step size samples it exactly 
 are the integrators' alone.
 
 Definitions (reported in metrics.json):
-  error    max over time and joints of |q - q_BDF| (rad), sampled at every control step;
+  error    max over time and joints of |q - q_BDF| (rad), sampled at every control step (the
+           rate error, of q', likewise; right after a voltage step it is large for any method);
   stable   every state finite and error < STABLE_FACTOR * max |q_BDF| (the error stays smaller
            than the motion itself); also the spectral radius of the one-step map linearized at
            rest (finite differences of `step`): < 1 means linearly stable;
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 import time
 from functools import partial
+from itertools import cycle
 from typing import Any
 
 import numpy as np
@@ -38,7 +40,8 @@ STEPS = (1e-3, 4e-3, 5e-3)
 CONFIGS = (("rigid", "reduced"), ("rigid", "full"), ("flexible", "reduced"),
            ("flexible", "full"))
 SUBSTEPS = (2, 4, 8, 16, 32, 64)  # tried, in order, for a method unstable at one step
-EVALS = {"euler": 1, "semi_implicit_euler": 1, "rk4": 4, "zoh": 1, "zoh_implicit": 1}
+EVALS = {"euler": 1, "semi_implicit_euler": 1, "rk4": 4, "zoh": 1, "zoh_implicit": 1,
+         "imex_euler": 1, "imex_midpoint": 1}  # ABA calls per step
 STABLE_FACTOR = 1.0
 ACCURATE_RAD = 1e-3
 T_FINAL = 1.0
@@ -88,13 +91,15 @@ def evaluate(system: pl.PlantSystem, method: str, h: float, substeps: int, x0: n
     tr = run_fixed_step(integ, x0, signal, t_final)
     wall = time.perf_counter() - t0
     done = max(int(np.sum(np.all(np.isfinite(tr.x), axis=1))) - 1, 1)
-    q = system.model.layout.q
+    q, v = system.model.layout.q, system.model.layout.v
     idx = np.round(tr.t / GRID).astype(int)
     finite = bool(np.all(np.isfinite(tr.x)))
     scale = float(np.abs(ref.x[:, q]).max())
     err = float(np.abs(tr.x[:, q] - ref.x[idx][:, q]).max()) if finite else float("inf")
+    rate_err = float(np.abs(tr.x[:, v] - ref.x[idx][:, v]).max()) if finite else float("inf")
     return {"method": method, "h_ms": h * 1e3, "substeps": substeps,
             "evals_per_step": EVALS[method] * substeps, "max_error_rad": err,
+            "max_rate_error_rad_s": rate_err,
             "relative_error": err / scale, "finite": finite,
             "stable": finite and err < STABLE_FACTOR * scale,
             "accurate": finite and err < ACCURATE_RAD,
@@ -133,6 +138,7 @@ def study(hand: HandModel, fingers=FINGERS, configs=CONFIGS, steps=STEPS, method
             "fastest_pole": float(eig.real.min()), "slowest_pole": float(eig.real.max()),
             "reference": {**ref.stats, "wall_s": bdf_wall,
                           "max_abs_q": float(np.abs(ref.x[:, q]).max()),
+                          "max_abs_rate": float(np.abs(ref.x[:, system.model.layout.v]).max()),
                           "error_vs_tighter_bdf_rad": float(np.abs(ref.x[:, q]
                                                                    - tight.x[:, q]).max())},
             "runs": runs, "substep_fixes": fixes, "ref": ref, "q": q,
@@ -165,6 +171,7 @@ def _row(r: dict) -> list:
     return [r["method"] + (f" x{r['substeps']}" if r["substeps"] > 1 else ""),
             f"{r['h_ms']:g}", r["evals_per_step"],
             f"{r['max_error_rad']:.3g}" if r["finite"] else "diverged",
+            f"{r['max_rate_error_rad_s']:.3g}" if r["finite"] else "-",
             "yes" if r["stable"] else "NO", "yes" if r["accurate"] else "no",
             f"{rho:.6f}" if rho < 10 else f"{rho:.3g}" if np.isfinite(rho) else "inf",
             f"{r['us_per_step']:.0f}" if r["finite"] else "-"]
@@ -201,10 +208,11 @@ def _recommendation(results: dict) -> tuple[str, dict]:
                      f"{worst:.3g} rad.")
     rec["cheapest_accurate"] = choices = _cheapest_accurate(results)
     lines.append("The cheapest accurate choice per configuration and step (plain or "
-                 "sub-stepped; fewest model evaluations per step, then smallest error):\n\n"
+                 "sub-stepped; fewest ABA calls per step, then smallest error):\n\n"
                  + "\n".join(f"- {key} at {h} ms: " + (
                      f"`{c['method']}`" + (f" x{c['substeps']}" if c["substeps"] > 1 else "")
-                     + f" ({c['evals_per_step']} evaluations, error {c['max_error_rad']:.3g} rad)"
+                     + f" ({c['evals_per_step']} ABA calls per step, error "
+                     f"{c['max_error_rad']:.3g} rad)"
                      if c else "none within the substeps tried")
                      for key, per_h in choices.items() for h, c in per_h.items()))
     thesis = results.get("rigid/reduced")
@@ -248,7 +256,7 @@ def _figures(out: ExperimentOutput, results: dict) -> None:
 
     fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharex=True, sharey=True)
     for ax, (key, res) in zip(axes.ravel(), results.items(), strict=False):
-        marks, styles = iter("osD^v"), iter(["-", "--", "-", ":", "-."])  # overlaps show
+        marks, styles = cycle("osD^v<>"), cycle(["-", "--", "-", ":", "-.", "--", "-"])
         for m in METHODS:
             rs = [r for r in res["runs"] if r["method"] == m]
             h = [r["h_ms"] for r in rs]
@@ -269,9 +277,10 @@ def _figures(out: ExperimentOutput, results: dict) -> None:
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
     j = 1  # III_theta4
     for ax, key, picks in ((axes[0], "rigid/reduced", [("euler", 5.0), ("rk4", 5.0),
-                                                        ("zoh_implicit", 5.0)]),
-                           (axes[1], "flexible/full", [("zoh_implicit", 1.0),
-                                                        ("zoh_implicit", 5.0)])):
+                                                        ("imex_midpoint", 5.0)]),
+                           (axes[1], "flexible/full", [("zoh_implicit", 5.0),
+                                                        ("imex_euler", 5.0),
+                                                        ("imex_midpoint", 5.0)])):
         res = results.get(key)
         if res is None:
             continue
@@ -377,14 +386,15 @@ def run(out: ExperimentOutput) -> None:
     hand = load_hand()
     results = study(hand, FINGERS, CONFIGS, STEPS, METHODS, T_FINAL, SUBSTEPS)
     out.text(__doc__.split("\n\n", 1)[1].strip())
-    header = ["method", "h (ms)", "evals/step", "max error (rad)", "stable",
+    header = ["method", "h (ms)", "evals/step", "max error (rad)", "rate error (rad/s)", "stable",
               f"accurate (< {ACCURATE_RAD:g} rad)", "step-map radius", "us/step"]
     for key, res in results.items():
         r = res["reference"]
         out.text(f"## {key}: {res['n_states']} states, poles {res['fastest_pole']:.4g} .. "
                  f"{res['slowest_pole']:.3g} rad/s")
         out.text(f"BDF reference (rtol {r['rtol']:g}, atol {r['atol']:g}): {r['nfev']} "
-                 f"evaluations, {r['wall_s']:.2f} s; max |q| {r['max_abs_q']:.3g} rad; its own "
+                 f"evaluations, {r['wall_s']:.2f} s; max |q| {r['max_abs_q']:.3g} rad, max "
+                 f"|q'| {r['max_abs_rate']:.3g} rad/s; its own "
                  f"error against rtol 1e-10/atol 1e-12: {r['error_vs_tighter_bdf_rad']:.2g} rad.")
         out.table(header, [_row(x) for x in res["runs"]])
         if res["substep_fixes"]:
@@ -428,6 +438,14 @@ def _explanation(results: dict) -> str:
             "integrates the armature (and the motor side) exactly over the step, which removes "
             "that limit. The flexible coupling's damping Bc on the light distal links gives "
             "poles beyond -10^4 rad/s on the joint side, which `zoh` leaves explicit; "
-            "`zoh_implicit` takes the joint's linear damping and coupling stiffness implicitly "
-            "(one ABA call with a modified mass-matrix diagonal), which is L-stable for them. "
-            "Sub-stepping fixes any method at a cost of n model evaluations per step.")
+            "`zoh_implicit` takes the joint's own linear damping and coupling stiffness "
+            "implicitly (one ABA call with a modified mass-matrix diagonal), but splits the "
+            "joint from its motor, and that first-order splitting costs accuracy. `imex_euler` "
+            "and `imex_midpoint` take the whole affine part (armature, motor, coupling, "
+            "friction) implicitly and only the rigid-body terms explicitly, still with one ABA "
+            "call: stable at every step for every configuration; the midpoint version is "
+            "second order in the affine part and so the most accurate per ABA call, but it is "
+            "not L-stable: the stiffest modes (the flexible coupling on the light distal links) "
+            "ring in the joint rates after a voltage step (see the rate-error column); "
+            "`imex_euler` damps them and is first order. Sub-stepping fixes any method at a "
+            "cost of n model evaluations per step.")

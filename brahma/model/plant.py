@@ -142,7 +142,7 @@ class PlantData:
         self.pin_data = model.pin_model.createData()
         self.xu = np.zeros(n + nj)  # [x; sat(u)]
         self.r = np.zeros(n + nj)  # [x'_affine; tau]
-        self.implicit: dict[float, tuple] = {}  # h -> (pin model, data, h K, buffer), see below
+        self.implicit: dict[tuple, tuple] = {}  # caches of `brahma.model.plant_implicit`
 
 
 def _check_choice(name: str, value: str, allowed: Sequence[str]) -> str:
@@ -301,50 +301,6 @@ def derivatives(model: PlantModel, data: PlantData, x: np.ndarray, u: np.ndarray
     return out
 
 
-def joint_linear_terms(model: PlantModel) -> tuple[np.ndarray, np.ndarray]:
-    """(D, K): the joint torque's own linear damping and stiffness, tau = ... - D v - K q
-    (friction beta, the reflected motor friction and back-EMF damping of a rigid reduced
-    drive, the coupling Bc and Kc of a flexible one). Both are diagonal by construction."""
-    L = model.layout
-    T = model.W[L.n:, : L.n]
-    D, K = -T[:, L.v], -T[:, L.q]
-    if np.any(D - np.diag(np.diag(D))) or np.any(K - np.diag(np.diag(K))):
-        raise AssertionError("joint damping and stiffness should be diagonal")
-    return np.diag(D).copy(), np.diag(K).copy()
-
-
-def implicit_derivatives(model: PlantModel, data: PlantData, x: np.ndarray, u: np.ndarray,
-                         h: float, out: np.ndarray | None = None) -> np.ndarray:
-    """x' as `derivatives`, except the joint accelerations a solve
-
-        (M + h D + h^2 K) a + b(q, v) = tau(x, u) - h K v,
-
-    so that the step v+ = v + h a, q+ = q + h v+ is implicit in the joint's linear terms
-    (`joint_linear_terms`) and explicit in the rigid-body ones. The extra diagonal is one
-    Pinocchio armature, so this costs one ABA call (the models are cached per h in `data`)."""
-    L = model.layout
-    n = L.n
-    cached = data.implicit.get(h)
-    if cached is None:
-        D, K = joint_linear_terms(model)
-        pm = model.pin_model.copy()
-        pm.armature = model.pin_model.armature + h * D + h * h * K
-        cached = data.implicit[h] = (pm, pm.createData(), h * K, np.zeros(len(K)))
-    pm, pd, hK, hKv = cached
-    xu, r = data.xu, data.r
-    xu[:n] = x
-    applied_input(model, u, out=xu[n:])
-    np.dot(model.W, xu, out=r)
-    if out is None:
-        out = np.empty(n)
-    out[:] = r[:n]
-    tau = r[n:]
-    np.multiply(hK, x[L.v], out=hKv)
-    tau -= hKv
-    out[L.v] = pin.aba(pm, pd, x[L.q], x[L.v], tau)
-    return out
-
-
 def jacobians(model: PlantModel, data: PlantData, x: np.ndarray,
               u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(df/dx, df/du) at (x, u), analytic: Pinocchio's ABA derivatives for the joint
@@ -460,6 +416,9 @@ class PlantSystem:
         self.n_inputs = model.n_inputs
         self.n_positions = model.layout.n_positions
         self.linear_index = model.motor_index
+        from brahma.model import plant_implicit  # it builds on this module
+
+        self._implicit = plant_implicit
 
     @property
     def input_port(self) -> Port:
@@ -487,7 +446,15 @@ class PlantSystem:
 
     def implicit_derivatives(self, t: float, x: np.ndarray, u: np.ndarray, h: float,
                              out: np.ndarray | None = None) -> np.ndarray:
-        return implicit_derivatives(self.model, self.data, x, u, h, out)
+        """See `brahma.model.plant_implicit.implicit_derivatives`."""
+        return self._implicit.implicit_derivatives(self.model, self.data, x, u, h, out)
+
+    def linearly_implicit_derivatives(self, t: float, x: np.ndarray, u: np.ndarray, h: float,
+                                      theta: float,
+                                      out: np.ndarray | None = None) -> np.ndarray:
+        """See `brahma.model.plant_implicit.linearly_implicit_derivatives`."""
+        return self._implicit.linearly_implicit_derivatives(self.model, self.data, x, u, h,
+                                                            theta, out)
 
     def jacobians(self, t: float, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return jacobians(self.model, self.data, x, u)

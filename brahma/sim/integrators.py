@@ -7,7 +7,8 @@ The system is anything with `n_states`, `n_inputs`, `n_positions` (x[:n_position
 whose rates are x[n_positions:2 n_positions]) and `derivatives(t, x, u, out)`; the plant in
 `brahma.model.plant.PlantSystem` is one. The exact-hold methods also need the plant's affine drive
 part (`linear_index`, `F`, `G`, `applied_input`) and, for "zoh_implicit", its
-`implicit_derivatives(t, x, u, h, out)`.
+`implicit_derivatives(t, x, u, h, out)`; the imex methods its
+`linearly_implicit_derivatives(t, x, u, k, out)`.
 
 Methods (`METHODS`):
   euler                explicit Euler, x += h f(x)                        (the thesis's choice)
@@ -18,6 +19,13 @@ Methods (`METHODS`):
                        semi-implicit Euler with the drive states held
   zoh_implicit         zoh, with the joint step implicit in the joint's linear damping and
                        coupling stiffness (one ABA call with a modified mass-matrix diagonal)
+  imex_euler           linearly implicit Euler: the plant's whole affine part (drives,
+                       couplings, friction) implicit, the rigid-body terms explicit, one ABA
+                       call (`PlantSystem.linearly_implicit_derivatives`, theta = 1; L-stable)
+  imex_midpoint        the same with theta = 1/2 (the armature current keeps theta = 1): the
+                       implicit midpoint (trapezoidal) rule in the affine part, second order
+                       there, A-stable but not L-stable (a stiff mode decays by
+                       (1 - h|l|/2)/(1 + h|l|/2) per step, with a sign flip: it rings)
 and `substeps=n` runs any of them n times at h/n per control step.
 """
 
@@ -31,7 +39,8 @@ import scipy.linalg
 
 from brahma.errors import ConfigError
 
-METHODS = ("euler", "semi_implicit_euler", "rk4", "zoh", "zoh_implicit")
+METHODS = ("euler", "semi_implicit_euler", "rk4", "zoh", "zoh_implicit", "imex_euler",
+           "imex_midpoint")
 
 
 class FixedStep(ABC):
@@ -184,6 +193,21 @@ class ZeroOrderHold(FixedStep):
                 x[sl] = self._z[k]
 
 
+class LinearlyImplicit(FixedStep):
+    """x+ = x + h d with d from the system's `linearly_implicit_derivatives` (theta)."""
+
+    def __init__(self, system: Any, h: float, theta: float) -> None:
+        super().__init__(system, h)
+        self._theta = float(theta)
+        self.name = "imex_euler" if theta == 1.0 else "imex_midpoint" if theta == 0.5 \
+            else f"imex_theta{theta:g}"
+
+    def step(self, t: float, x: np.ndarray, u: np.ndarray) -> None:
+        d = self.system.linearly_implicit_derivatives(t, x, u, self.h, self._theta, self._f)
+        d *= self.h
+        x += d
+
+
 class Substepped(FixedStep):
     """n steps of an inner integrator of step h/n per call (the input held throughout)."""
 
@@ -212,6 +236,8 @@ def make_integrator(system: Any, method: str, h: float, substeps: int = 1) -> Fi
         inner = SemiImplicitEuler(system, hi)
     elif method == "rk4":
         inner = RungeKutta4(system, hi)
+    elif method in ("imex_euler", "imex_midpoint"):
+        inner = LinearlyImplicit(system, hi, 1.0 if method == "imex_euler" else 0.5)
     else:
         inner = ZeroOrderHold(system, hi, implicit=method == "zoh_implicit")
     return inner if substeps == 1 else Substepped(inner, int(substeps))

@@ -59,7 +59,10 @@ def test_run_writes_report_metrics_and_figures(tmp_path, monkeypatch):
     assert {"method", "h_ms", "max_error_rad", "stable", "step_map_spectral_radius"} <= set(row)
     assert metrics["thesis_table_3_1"]["vertical"] == [-0.096, -93.634]
     assert len(metrics["table_3_1"]["horizontal"]) == 2
-    assert metrics["recommendation"]["real_time_loop"] == "zoh_implicit"
+    best = metrics["recommendation"]["real_time_loop"]
+    runs = [r for rows in metrics["table"].values() for r in rows if r["substeps"] == 1]
+    assert all(r["stable"] for r in runs if r["method"] == best)
+    assert not all(r["stable"] for r in runs if r["method"] == "euler")
     assert metrics["linearization"]["model_4_1"]["ranks"]["controllability"]["pbh_full_rank"]
     report = (d / "report.md").read_text()
     assert "## Recommendation" in report and "Table 3.1" in report

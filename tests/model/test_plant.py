@@ -11,6 +11,7 @@ from scipy.integrate import solve_ivp
 from brahma.errors import ConfigError
 from brahma.model import actuators as act
 from brahma.model import plant as pl
+from brahma.model import plant_implicit as pli
 from brahma.model.multibody import build_model
 from brahma.model.params import load_hand
 
@@ -261,8 +262,8 @@ def test_implicit_derivatives_solve_the_implicit_joint_step(hand):
     data = p.create_data()
     x, u = _random_state(p, np.random.default_rng(3))
     h = 2e-3
-    a = pl.implicit_derivatives(p, data, x, u, h)[p.layout.v]
-    D, K = pl.joint_linear_terms(p)
+    a = pli.implicit_derivatives(p, data, x, u, h)[p.layout.v]
+    D, K = pli.joint_linear_terms(p)
     L = p.layout
     q, v = x[L.q], x[L.v]
     vp = v + h * a
@@ -274,5 +275,32 @@ def test_implicit_derivatives_solve_the_implicit_joint_step(hand):
     nle = pin.rnea(p.pin_model, data.pin_data, q, v, np.zeros(4))
     np.testing.assert_allclose(M @ a + nle, tau_implicit, rtol=1e-9, atol=1e-12)
     # and for h -> 0 they are the ordinary derivatives
-    np.testing.assert_allclose(pl.implicit_derivatives(p, data, x, u, 1e-12),
+    np.testing.assert_allclose(pli.implicit_derivatives(p, data, x, u, 1e-12),
                                pl.derivatives(p, data, x, u), rtol=1e-6)
+
+
+@pytest.mark.parametrize(("coupling", "armature"), CONFIGS)
+@pytest.mark.parametrize("theta", [1.0, 0.5])
+def test_linearly_implicit_derivatives_solve_their_equations(hand, coupling, armature, theta):
+    """d = F (x + K d) + G u + [0; a] with M(q) a + b(q, v) = tau(x + K d, u), K = theta h
+    (h for the armature current)."""
+    p = pl.build_plant(hand, ("IV", "V"), coupling=coupling, armature=armature)
+    data = p.create_data()
+    x, u = _random_state(p, np.random.default_rng(4))
+    h = 4e-3
+    d = pli.linearly_implicit_derivatives(p, data, x, u, h, theta)
+    L = p.layout
+    k = np.full(L.n, theta * h)
+    if L.current is not None:
+        k[L.current] = h
+    xk = x + k * d
+    xu = np.concatenate([xk, pl.applied_input(p, u)])
+    r = p.W @ xu
+    a = d[L.v]
+    others = np.setdiff1d(np.arange(L.n), np.arange(L.v.start, L.v.stop))
+    np.testing.assert_allclose(d[others], r[: L.n][others], rtol=1e-9, atol=1e-9)
+    q, v = x[L.q], x[L.v]
+    M = pin.crba(p.pin_model, data.pin_data, q)
+    M = np.triu(M) + np.triu(M, 1).T
+    nle = pin.rnea(p.pin_model, data.pin_data, q, v, np.zeros(p.n_inputs))
+    np.testing.assert_allclose(M @ a + nle, r[L.n:], rtol=1e-8, atol=1e-10)
