@@ -93,8 +93,9 @@ def linearly_implicit_derivatives(model: PlantModel, data: PlantData, x: np.ndar
     rigid-body part (M, Coriolis, gravity) explicit, at x. K = diag(theta h) except for the
     armature currents, which always take K = h: theta = 1 is implicit Euler in the affine part
     (L-stable); theta = 1/2 the implicit midpoint (trapezoidal) rule there, second order and
-    A-stable. The armature pole (-Ra/L) lies far beyond 1/h at real-time steps and its response
-    is quasi-static there, so it gets the L-stable Euler rather than the trapezoid's ringing.
+    A-stable (the step stays first order overall, through the rigid-body terms at x). The
+    armature pole (-Ra/L) lies far beyond 1/h at real-time steps and its response is
+    quasi-static there, so it gets the L-stable Euler rather than the trapezoid's ringing.
     Eliminating the drive states per joint leaves (M + diag(c)) a = tau' - b: one ABA call on a
     model with the extra armature c."""
     n = model.layout.n

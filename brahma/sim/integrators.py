@@ -24,8 +24,9 @@ Methods (`METHODS`):
                        call (`PlantSystem.linearly_implicit_derivatives`, theta = 1; L-stable)
   imex_midpoint        the same with theta = 1/2 (the armature current keeps theta = 1): the
                        implicit midpoint (trapezoidal) rule in the affine part, second order
-                       there, A-stable but not L-stable (a stiff mode decays by
-                       (1 - h|l|/2)/(1 + h|l|/2) per step, with a sign flip: it rings)
+                       there (first order overall, from the rigid-body terms held at the
+                       step's start, but with a much smaller error), A-stable, not L-stable (a
+                       stiff mode decays by (1 - h|l|/2)/(1 + h|l|/2) per step: it rings)
 and `substeps=n` runs any of them n times at h/n per control step.
 """
 

@@ -99,12 +99,23 @@ def test_zoh_and_substeps_fix_the_full_armature(stiff_runs):
     assert _max_error(run, "rk4", 1e-3, substeps=5) < 1e-6 * scale  # h = 0.2 ms
 
 
-def test_only_the_implicit_joint_step_survives_the_flexible_coupling(stiff_runs):
+def test_implicit_methods_survive_the_flexible_coupling(stiff_runs):
     run = stiff_runs["flexible"]
     scale = np.abs(run[3].x[:, run[0].model.layout.q]).max()
-    assert not _max_error(run, "zoh", 1e-3) < 1.0
+    for m in ("euler", "rk4", "zoh"):
+        assert not _max_error(run, m, 1e-3) < 1.0
     for h in (1e-3, 5e-3):
         assert _max_error(run, "zoh_implicit", h) < 0.1 * scale
+        assert _max_error(run, "imex_euler", h) < 0.05 * scale
+
+
+def test_imex_midpoint_is_the_most_accurate_one_call_method(stiff_runs):
+    for key in ("rigid", "flexible"):
+        run = stiff_runs[key]
+        for h in (1e-3, 5e-3):
+            mid = _max_error(run, "imex_midpoint", h)
+            assert mid < _max_error(run, "imex_euler", h) / 2
+            assert mid < _max_error(run, "zoh_implicit", h) / 2
 
 
 @pytest.mark.parametrize("method", METHODS)
