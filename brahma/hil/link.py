@@ -22,8 +22,10 @@ from __future__ import annotations
 
 import json
 import re
+import socket
 import threading
 import time
+import weakref
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -62,7 +64,7 @@ _RT, _DATA = zenoh.Priority.REAL_TIME, zenoh.Priority.DATA
 _QOS = {Kind.DAC_OUT: (_DROP, _RT), Kind.SENSORS_IN: (_DROP, _RT), Kind.PING: (_DROP, _RT),
         Kind.PONG: (_DROP, _RT), Kind.HEARTBEAT: (_DROP, _DATA), Kind.COMMAND: (_BLOCK, _RT),
         Kind.PARAM_WRITE: (_BLOCK, _DATA), Kind.PARAM_ACK: (_BLOCK, _DATA),
-        Kind.STATUS: (_BLOCK, _DATA)}
+        Kind.STATUS: (_BLOCK, _DATA), Kind.EXTERNAL: (_BLOCK, _DATA)}
 
 
 class LinkError(BrahmaError):
@@ -126,6 +128,9 @@ class LinkConfig:
         cfg.insert_json5("scouting/gossip/enabled", "false")
         cfg.insert_json5("listen/endpoints", json.dumps(list(self.listen)))
         cfg.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
+        # return at once instead of waiting (up to 0.5 s, seen intermittently) for the peers'
+        # declarations: callers wait explicitly (wait_for_peers / wait_for_subscribers)
+        cfg.insert_json5("open/return_conditions/declares", "false")
         return cfg
 
 
@@ -278,7 +283,14 @@ class Link:
         self._closed = False
         self._lock = threading.Lock()
         self._outlets: dict[str, _Outlet] = {}
-        self._inboxes: list[tuple[Inbox, Any]] = []
+        self._inboxes: list[Inbox] = []
+        self._entities: list[Any] = []  # declared Zenoh subscribers and publishers
+        # Zenoh runs each subscriber's Python callback in its own non-daemon Python thread,
+        # which blocks the interpreter's exit while the session is open
+        # (eclipse-zenoh/zenoh-python#434). So a link nobody closed is closed when the object
+        # goes, or at exit before those threads are joined (threading's own pre-join hook).
+        self._finalizer = weakref.finalize(self, _shutdown, self._session, self._entities)
+        threading._register_atexit(self._finalizer)
         self._rtt: dict[int, LatencyRecorder] = {}
         me = config.node_id
         self._subscribe(f"{_INTERNAL}/ping/{me}", Ping, 4, self._answer_ping)
@@ -317,6 +329,7 @@ class Link:
                         self.config.key(topic), congestion_control=congestion,
                         priority=priority, express=True)
                     out = self._outlets[topic] = _Outlet(pub)
+                    self._entities.append(pub)
         return out
 
     def publish(self, topic: str, body: Body, *, tick: int) -> Message:
@@ -373,7 +386,8 @@ class Link:
         with self._lock:
             self._check_open()
             sub = self._session.declare_subscriber(self.config.key(topic), inbox._on_sample)
-            self._inboxes.append((inbox, sub))
+            self._inboxes.append(inbox)
+            self._entities.append(sub)
         return inbox
 
     # --- connection state
@@ -436,7 +450,7 @@ class Link:
         """Everything counted so far, JSON-ready, for run logs."""
         with self._lock:
             outlets = dict(self._outlets)
-            inboxes = [i for i, _ in self._inboxes]
+            inboxes = list(self._inboxes)
             rtt = dict(self._rtt)
         received: dict[str, Any] = {}
         for inbox in inboxes:
@@ -456,20 +470,20 @@ class Link:
     def close(self) -> None:
         """Undeclare everything and close the session; idempotent."""
         with self._lock:
-            if self._closed:
-                return
             self._closed = True
-            subs = [s for _, s in self._inboxes]
-            pubs = [o.publisher for o in self._outlets.values()]
-        for entity in (*subs, *pubs):
-            entity.undeclare()
-        self._session.close()
+        self._finalizer()  # runs _shutdown once
 
     def __enter__(self) -> Link:
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _shutdown(session: Any, entities: list[Any]) -> None:
+    for entity in entities:
+        entity.undeclare()
+    session.close()
 
 
 def _poll_until(condition: Callable[[], bool], timeout_s: float, period_s: float = 0.005) -> bool:
@@ -480,3 +494,11 @@ def _poll_until(condition: Callable[[], bool], timeout_s: float, period_s: float
         if time.monotonic() >= deadline:
             return False
         time.sleep(period_s)
+
+
+def free_local_port(host: str = "127.0.0.1") -> int:
+    """A TCP port that was free on `host` a moment ago (bound to port 0, then released); for
+    tests and benchmarks. Another process may take it before it is used."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]

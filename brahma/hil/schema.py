@@ -4,7 +4,9 @@ What crosses the link is what the Industry Pack boards carry (§5.3.5), so a nod
 side cannot be told from dedicated control hardware: DAC codes out (IP220, 12 bit), quadrature
 counter readings (IP-Quadrature, signed 24 bit, any number of channels) and ADC codes (IP320,
 12 bit) in. Besides those: heartbeat, command, parameter write and acknowledgement (External
-Mode: name, dtype, shape, data), status/fault report, and ping/pong for round trips.
+Mode: name, dtype, shape, data), status/fault report, and ping/pong for round trips. EXTERNAL
+carries the External Mode protocol between host and target (`brahma.hil.external_protocol`
+defines and validates its operations; here it is an operation code and opaque bytes).
 
 Every message is one fixed little-endian header followed by the kind's payload:
 
@@ -95,6 +97,7 @@ class Kind(enum.IntEnum):
     STATUS = 7
     PING = 8
     PONG = 9
+    EXTERNAL = 10
 
 
 class NodeState(enum.IntEnum):
@@ -227,8 +230,8 @@ class _Reader:
         end = self.pos + n
         if end > len(self.buf):
             raise MessageError(Reason.BAD_PAYLOAD,
-                               f"{self.kind.name} payload of {len(self.buf)} bytes ends at byte "
-                               f"{self.pos} before {what} ({n} bytes)")
+                               f"{self.kind.name} payload of {len(self.buf)} bytes is too "
+                               f"short for {what} ({n} bytes at byte {self.pos})")
         out = self.buf[self.pos:end]
         self.pos = end
         return out
@@ -534,10 +537,35 @@ class Pong:
         return cls(*r.fmt("HQq", "ping node, seq, stamp"))
 
 
-Body = DacOut | SensorsIn | Heartbeat | Command | ParamWrite | ParamAck | Status | Ping | Pong
+@dataclass(frozen=True, slots=True)
+class External:
+    """An External Mode message: operation code `op` (u8) and its payload `data`, whose layout
+    and checks belong to `brahma.hil.external_protocol`."""
+
+    KIND: ClassVar[Kind] = Kind.EXTERNAL
+    op: int
+    data: bytes = b""
+
+    def __post_init__(self) -> None:
+        _check_ints(self, (("op", 0, 0xFF, "external op", Reason.BAD_PAYLOAD),))
+        if not isinstance(self.data, bytes):
+            raise MessageError(Reason.BAD_PAYLOAD,
+                               f"external data must be bytes, got {type(self.data).__name__}")
+
+    def pack(self) -> bytes:
+        return struct.pack("<B", self.op) + self.data
+
+    @classmethod
+    def unpack(cls, r: _Reader) -> External:
+        op = r.one("B", "external op")
+        return cls(op, r.take(len(r.buf) - r.pos, "external data"))
+
+
+Body = (DacOut | SensorsIn | Heartbeat | Command | ParamWrite | ParamAck | Status | Ping | Pong
+        | External)
 BODIES: Mapping[Kind, type[Body]] = MappingProxyType({
     b.KIND: b for b in (DacOut, SensorsIn, Heartbeat, Command, ParamWrite, ParamAck, Status,
-                        Ping, Pong)})
+                        Ping, Pong, External)})
 
 
 # --------------------------------------------------------------------------- envelope
