@@ -32,8 +32,9 @@ class PlantDivergedError(BrahmaError):
 
 def stable_substeps(model: pl.PlantModel, h: float, method: str) -> int:
     """Substeps per tick h that keep an explicit method stable on the plant linearized at rest:
-    the smallest n with rho(A) h / n <= the method's bound (_STABLE_LAMBDA_H). The exact-hold
-    methods ("zoh", "zoh_implicit") get 1: their stability is not a function of rho(A)."""
+    the smallest n with rho(A) h / n <= the method's bound (_STABLE_LAMBDA_H). The others
+    (zoh, zoh_implicit, imex_*) get 1: their stability is not bounded by rho(A) h (the
+    integrator study, `brahma reproduce integrators`, shows where each is stable)."""
     if method not in _STABLE_LAMBDA_H:
         return 1
     x = pl.rest_state(model)
@@ -55,7 +56,7 @@ class PlantNodeState:
 class PlantNode:
     """The plant behind DAC voltages and encoder angles (module docstring)."""
 
-    def __init__(self, model: pl.PlantModel, h: float, method: str = "rk4",
+    def __init__(self, model: pl.PlantModel, h: float, method: str = "imex_midpoint",
                  substeps: int | None = None) -> None:
         if not (np.isfinite(h) and h > 0):
             raise ConfigError(f"plant step: expected a positive step in s, got {h!r}")

@@ -73,7 +73,10 @@ class Scenario:
         None = Eq. 4.17 per joint (`step_amplitudes`).
     integrator, substeps: the plant's fixed-step method and substeps per base tick (None: the
         smallest count that keeps an explicit method inside its stability region, see
-        `brahma.hil.plant_node.stable_substeps`).
+        `brahma.hil.plant_node.stable_substeps`). Default "imex_midpoint", the integrator
+        study's recommendation for the real-time loop (`brahma reproduce integrators`): one
+        model evaluation per 1 ms step, stable on the flexible coupling; in the default
+        closed loop it stays within 1e-3 rad of RK4 with 20 substeps.
     base_rate_hz, controller_divisor: plant at the base rate, controller every divisor-th tick
         (1 kHz and 4: the 4 ms of the thesis's generated code, Appendix C).
     """
@@ -89,7 +92,7 @@ class Scenario:
     period: float = 2.0
     duty: float = 0.5
     omega: float = 5.0
-    integrator: str = "rk4"
+    integrator: str = "imex_midpoint"
     substeps: int | None = None
     base_rate_hz: float = 1000.0
     controller_divisor: int = 4

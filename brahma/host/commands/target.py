@@ -105,8 +105,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="parameter values and timed changes (TOML or JSON)")
     p.add_argument("--hand", type=Path, default=None, metavar="HAND.toml",
                    help="hand parameter file (default: the built-in BRAHMA hand)")
-    p.add_argument("--integrator", choices=INTEGRATORS, default="rk4",
-                   help="fixed-step method of the plant (default rk4)")
+    p.add_argument("--integrator", choices=INTEGRATORS, default="imex_midpoint",
+                   help="fixed-step method of the plant (default imex_midpoint, the "
+                        "integrator study's real-time choice)")
     p.add_argument("--substeps", type=_substeps, default=None, metavar="N|auto",
                    help="plant substeps per 1 ms tick (default auto: stable for the method)")
     p.add_argument("--fifo-priority", type=_priority, default=80, metavar="P",

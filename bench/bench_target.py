@@ -1,0 +1,89 @@
+"""Per-task execution time, overruns and CPU share of the default target (`brahma target`).
+
+The default scenario (fingers III, IV, V; flexible coupling; imex_midpoint plant at 1 kHz; servo
+at 250 Hz behind the simulated IP220/IP-Quadrature boards; MCAP log of every tap) runs in-process
+for --seconds per configuration, with the real-time settings requested (SCHED_FIFO 80,
+mlockall, gc freeze). Rows: one per task (and the synchronous tick); then the CPU share, the
+skipped ticks and the lag of the counts the controller read.
+
+    .venv/bin/python bench/bench_target.py --seconds 10
+
+The 60 s acceptance run, `brahma target --duration 60 --log /tmp/run.mcap --trace
+/tmp/trace.json`, ran on the 2-core shared VM while other sessions' work ran (load average 3.3
+before, 2.5 after). Its printed summary is `ACCEPTANCE_RUN_60S` below (the bench prints it
+too): 2.1 % of the plant ticks skipped after overruns, plant step 232 us mean / 470 us p99,
+tick wake-up latency p99 0.56 ms, p99.9 3.9 ms, CPU share 0.54; every requested real-time
+setting took effect; the log kept all 323 648 samples.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+from pathlib import Path
+
+from brahma.hil.scenario import Scenario
+from brahma.hil.target import Target, TargetOptions, TargetResult
+from brahma.rt.result import TABLE_HEAD, table_row
+
+ACCEPTANCE_RUN_60S = """\
+brahma target: completed after 60000 ticks (60.000 s simulated, wall 60.042 s); synchronous, real time; plant 1000 Hz (imex_midpoint, 1 substep(s)), controller 250 Hz
+task       div    runs   ovr  skip    exec min/mean/p99/max (us)    latency p50/p99/p99.9/max (us)
+controller   4   14783     9   217      100.0/218.0/362.4/1063.4           8.3/541.3/3057.7/8057.2
+plant        1   58737   692  1263     103.4/232.0/469.8/10554.9          11.5/659.8/3923.4/8395.0
+<tick>       1   58737   703  1263     108.1/303.3/665.2/10583.7           0.0/560.2/3902.3/8034.0
+status completed, 60000 ticks, wall 60.042 s, cpu share 0.544
+mlockall: ok (VmLck 802408 kB)
+gc freeze/disable: ok (125412 objects frozen, collector disabled)
+[executive] SCHED_FIFO: ok (read back policy 1, priority 80); affinity: off (not requested); timer slack: ok (read back 0 ns)
+lag of the plant state behind the counts the controller read (ticks: reads): {0: 14479, 1: 115, 2: 75, 3: 48, 4: 42, 5: 21, 6: 2, 17: 1}
+tracking at the end: max |ref - measured| 0.000175 rad, max |ref - joint| 0.0223 rad (max |ref| 1 rad)
+log /tmp/run.mcap: 323648 samples, 0 lost (overwritten in a tap), 0 dropped (writer behind), 0 parameter changes after the initial values
+trace /tmp/trace.json (steps dropped from the ring: {'controller': 4783, 'plant': 48737})
+"""  # noqa: E501
+
+CONFIGS = (("synchronous", "imex_midpoint"), ("multitask", "imex_midpoint"),
+           ("synchronous", "rk4"))
+
+
+def run_one(mode: str, integrator: str, seconds: float, log_dir: Path | None) -> TargetResult:
+    log = None if log_dir is None else log_dir / f"{mode}-{integrator}.mcap"
+    target = Target(Scenario(integrator=integrator),
+                    TargetOptions(mode=mode, log_path=log, status_every_s=0))
+    return target.run(duration_s=seconds)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seconds", type=float, default=5.0, help="run length per configuration")
+    ap.add_argument("--no-log", action="store_true", help="run without the MCAP log")
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        results = [(mode, integ, run_one(mode, integ, args.seconds,
+                                         None if args.no_log else Path(tmp)))
+                   for mode, integ in CONFIGS]
+    print(f"{'mode':<12}{'plant':<15}{TABLE_HEAD}")
+    for mode, integ, r in results:
+        label = f"{integ} x{r.substeps}"
+        for rep in r.run.reports():
+            print(f"{mode:<12}{label:<15}{table_row(rep)}")
+    print()
+    for mode, integ, r in results:
+        plant = r.run.tasks["plant"]
+        total = plant.activations + plant.skipped
+        lag = r.lag.histogram if r.lag else {}
+        cpu = ", ".join(f"{t.name} {t.cpu_s:.2f} s" for t in r.run.reports()
+                        if t.cpu_s is not None)
+        print(f"{mode}, {integ}: status {r.run.status.value}, cpu share "
+              f"{r.run.cpu_share:.3f}{' (threads: ' + cpu + ')' if cpu else ''}; plant ticks "
+              f"skipped {plant.skipped}/{total} ({100 * plant.skipped / max(1, total):.2f} %); "
+              f"log {r.log_samples} samples, {r.log_lost} lost, {r.log_dropped} dropped; "
+              f"lag of the counts read {lag}")
+    rt = results[0][2].run.rt
+    print("real-time settings (synchronous run): " + "; ".join(rt.lines()))
+    print("\nrecorded 60 s acceptance run of `brahma target` (module docstring):")
+    print(ACCEPTANCE_RUN_60S, end="")
+
+
+if __name__ == "__main__":
+    main()
