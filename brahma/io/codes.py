@@ -15,36 +15,11 @@ the range clamp to the end codes. Inputs must be finite (callers check).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from brahma.model.sensors import BipolarConverter
 
-@dataclass(frozen=True)
-class BipolarConverter:
-    bits: int
-    full_scale: float  # V; the range is -full_scale .. +full_scale - LSB
-
-    @property
-    def lsb(self) -> float:
-        return 2.0 * self.full_scale / (1 << self.bits)
-
-    @property
-    def zero_code(self) -> int:
-        return 1 << (self.bits - 1)
-
-    @property
-    def max_code(self) -> int:
-        return (1 << self.bits) - 1
-
-    def volts_to_code(self, volts: np.ndarray | float) -> np.ndarray:
-        """Clamp and round to the nearest code (ties to even); int64."""
-        q = np.rint(np.asarray(volts, dtype=np.float64) / self.lsb)
-        return np.clip(q + self.zero_code, 0, self.max_code).astype(np.int64)
-
-    def code_to_volts(self, code: np.ndarray | int) -> np.ndarray:
-        return (np.asarray(code, dtype=np.int64) - self.zero_code) * self.lsb
-
+__all__ = ["IP_BIPOLAR_10V_12BIT", "BipolarConverter", "code_to_volts", "volts_to_code"]
 
 IP_BIPOLAR_10V_12BIT = BipolarConverter(bits=12, full_scale=10.0)
 

@@ -18,6 +18,7 @@ import numpy as np
 
 from brahma.errors import ConfigError
 from brahma.io.errors import ValueRangeError
+from brahma.model.sensors import floor_cells
 
 
 @dataclass(frozen=True)
@@ -81,18 +82,7 @@ def _rad_per_joint_count(model: EncoderModel) -> float:
 
 
 def _floor_cells(angle: np.ndarray, step: float) -> np.ndarray:
-    """Largest k with k * step <= angle (k * step in float64, the inverse function's formula)."""
-    if angle.ndim == 0:  # the same steps in plain floats: 5x faster for one shaft per call
-        a = float(angle)
-        if not math.isfinite(a):
-            raise ValueRangeError(f"encoder: angle must be finite, got {a!r}")
-        n = math.floor(a / step)
-        n += (n + 1) * step <= a
-        n -= n * step > a
-        return np.int64(n)
+    """Largest k with k * step <= angle; non-finite angles are rejected at this edge."""
     if not np.all(np.isfinite(angle)):
         raise ValueRangeError(f"encoder: angle must be finite, got {angle!r}")
-    k = np.floor(angle / step).astype(np.int64)
-    k = k + ((k + 1) * step <= angle)  # the division may land one cell low ...
-    k = k - (k * step > angle)  # ... or one cell high
-    return k
+    return floor_cells(angle, step)

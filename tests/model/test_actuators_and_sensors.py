@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from brahma.errors import ConfigError
 from brahma.model import actuators as act
 from brahma.model.params import load_hand
-from brahma.model.sensors import Adc, encoder_angle, encoder_counts
+from brahma.model.sensors import BipolarConverter, encoder_angle, encoder_counts
 
 
 @pytest.fixture(scope="module")
@@ -106,23 +106,23 @@ def test_encoder_cell_contains_the_angle(theta):
 # --- ADC ------------------------------------------------------------------------------------
 
 def test_adc_codes_round_and_clamp():
-    adc = Adc()
+    adc = BipolarConverter()
     assert adc.lsb == 20 / 4096
-    np.testing.assert_array_equal(adc.code([0.0, -10.0, 10.0, 50.0, -50.0]),
+    np.testing.assert_array_equal(adc.volts_to_code([0.0, -10.0, 10.0, 50.0, -50.0]),
                                   [2048, 0, 4095, 4095, 0])
-    assert int(adc.code(0.6 * adc.lsb)) == 2049
-    assert int(adc.code(-0.6 * adc.lsb)) == 2047
-    assert float(adc.volts(4095)) == pytest.approx(10 - adc.lsb)
+    assert int(adc.volts_to_code(0.6 * adc.lsb)) == 2049
+    assert int(adc.volts_to_code(-0.6 * adc.lsb)) == 2047
+    assert float(adc.code_to_volts(4095)) == pytest.approx(10 - adc.lsb)
 
 
 @given(st.floats(-10, 10 - 20 / 4096))
 def test_adc_roundtrip_within_half_an_lsb(v):
-    adc = Adc()
-    assert abs(float(adc.volts(adc.code(v))) - v) <= adc.lsb / 2 + 1e-12
+    adc = BipolarConverter()
+    assert abs(float(adc.code_to_volts(adc.volts_to_code(v))) - v) <= adc.lsb / 2 + 1e-12
 
 
 def test_adc_rejects_bad_geometry():
     with pytest.raises(ConfigError, match="bits"):
-        Adc(bits=0)
+        BipolarConverter(bits=0)
     with pytest.raises(ConfigError, match="full scale"):
-        Adc(full_scale=-1)
+        BipolarConverter(full_scale=-1)
