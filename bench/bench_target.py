@@ -4,7 +4,8 @@ The default scenario (fingers III, IV, V; flexible coupling; imex_midpoint plant
 at 250 Hz behind the simulated IP220/IP-Quadrature boards; MCAP log of every tap) runs in-process
 for --seconds per configuration, with the real-time settings requested (SCHED_FIFO 80,
 mlockall, gc freeze). Rows: one per task (and the synchronous tick); then the CPU share, the
-skipped ticks and the lag of the counts the controller read.
+skipped ticks and, per read, the tick of the plant state behind the counts the controller got
+minus its own tick (0 in synchronous mode unless ticks were skipped).
 
     .venv/bin/python bench/bench_target.py --seconds 10
 
@@ -62,23 +63,23 @@ def main() -> None:
         results = [(mode, integ, run_one(mode, integ, args.seconds,
                                          None if args.no_log else Path(tmp)))
                    for mode, integ in CONFIGS]
-    print(f"{'mode':<12}{'plant':<15}{TABLE_HEAD}")
+    print(f"{'mode':<12}{'plant':<18}{TABLE_HEAD}")
     for mode, integ, r in results:
         label = f"{integ} x{r.substeps}"
         for rep in r.run.reports():
-            print(f"{mode:<12}{label:<15}{table_row(rep)}")
+            print(f"{mode:<12}{label:<18}{table_row(rep)}")
     print()
     for mode, integ, r in results:
         plant = r.run.tasks["plant"]
         total = plant.activations + plant.skipped
-        lag = r.lag.histogram if r.lag else {}
+        offsets = r.offsets()
         cpu = ", ".join(f"{t.name} {t.cpu_s:.2f} s" for t in r.run.reports()
                         if t.cpu_s is not None)
         print(f"{mode}, {integ}: status {r.run.status.value}, cpu share "
               f"{r.run.cpu_share:.3f}{' (threads: ' + cpu + ')' if cpu else ''}; plant ticks "
               f"skipped {plant.skipped}/{total} ({100 * plant.skipped / max(1, total):.2f} %); "
               f"log {r.log_samples} samples, {r.log_lost} lost, {r.log_dropped} dropped; "
-              f"lag of the counts read {lag}")
+              f"state offset of the counts read (ticks: reads) {offsets}")
     rt = results[0][2].run.rt
     print("real-time settings (synchronous run): " + "; ".join(rt.lines()))
     print("\nrecorded 60 s acceptance run of `brahma target` (module docstring):")

@@ -186,6 +186,12 @@ class TargetResult:
     def ok(self) -> bool:
         return self.run.status in (RunStatus.COMPLETED, RunStatus.STOPPED) and not self.errors
 
+    def offsets(self) -> dict[int, int]:
+        """Histogram of (tick of the plant state behind the counts read) - (controller tick)."""
+        if self.lag is None:
+            return {}
+        return {-k: v for k, v in sorted(self.lag.histogram.items(), reverse=True)}
+
     def timing(self) -> dict[str, Any]:
         """The timing statistics as a JSON-able dict (the log's final /timing record)."""
         r = self.run
@@ -197,8 +203,7 @@ class TargetResult:
                 "fault": None if r.fault is None else {
                     "task": r.fault.task, "tick": r.fault.tick, "message": r.fault.message},
                 "safe_state_errors": list(r.safe_state_errors),
-                "lag_ticks": None if self.lag is None else {
-                    str(k): v for k, v in self.lag.histogram.items()}}
+                "counts_state_offset_ticks": {str(k): v for k, v in self.offsets().items()}}
 
     def summary(self) -> str:
         """The printed summary: timing per task, RT settings, lag, tracking, outputs."""
@@ -210,8 +215,9 @@ class TargetResult:
                  f"controller {sc.base_rate_hz / sc.controller_divisor:g} Hz",
                  r.table()]
         if self.lag is not None:
-            lines.append(f"lag of the plant state behind the counts the controller read "
-                         f"(ticks: reads): {self.lag.histogram}")
+            lines.append("state behind the counts the controller read, its tick minus the "
+                         "controller's (0: its own tick, 1: the plant had stepped first, < 0: "
+                         f"the plant was behind; ticks: reads): {self.offsets()}")
         lines.append(f"tracking at the end: max |ref - measured| "
                      f"{_maxabs(self.final_measured_error):.3g} rad, max |ref - joint| "
                      f"{_maxabs(self.final_joint_error):.3g} rad (max |ref| "

@@ -207,7 +207,7 @@ def test_multitask_mode_runs_the_tasks_in_threads(tmp_path: Path):
     proc = run_target("--mode", "multitask", "--no-rt", "--duration", "2", "--log", str(path),
                       "--status-every", "0")
     assert proc.returncode == 0, proc.stderr
-    assert "multitask" in proc.stdout and "lag of the plant state" in proc.stdout
+    assert "multitask" in proc.stdout and "state behind the counts" in proc.stdout
     summary = read_log(path).timing[-1]
     assert summary["mode"] == "multitask"
     assert all(summary["tasks"][t]["cpu_s"] > 0 for t in ("plant", "controller"))

@@ -147,6 +147,7 @@ def test_controller_sees_only_quantized_counts_and_plant_only_dac_volts():
     target = Target(Scenario(), afap())
     result = target.run(duration_s=0.8)
     assert result.run.status is RunStatus.COMPLETED
+    assert result.offsets() == {0: 200}  # synchronous: the counts show the controller's tick
     meas, motor = _read(target, "measured_angle"), _read(target, "motor_angle")
     cells = meas.values / JOINT_COUNT  # measured angles are whole counts at the joint
     np.testing.assert_allclose(cells, np.round(cells), rtol=0, atol=1e-6)
