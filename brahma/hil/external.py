@@ -1,0 +1,603 @@
+"""The External Mode server on the target (spec §0, §6; thesis §5: Simulink External Mode).
+
+The host lists parameters and signals, changes parameters live, runs and stops the model,
+E-stops it, and watches decimated signals and the task timing, over the Zenoh link, while the
+real-time loop runs. As in the thesis, the host link is a separate task: the server has its own
+threads and never blocks the loop. It touches the loop only through the `ParamServer` (changes
+are validated at once and applied together at a tick boundary), the `TapSet` (read without
+blocking the writer) and the target's `RunControl`.
+
+    server = ExternalModeServer("tcp/127.0.0.1:7450", params, taps, control, token="s3cret")
+    server.start()          # threads: requests, stream; E-stop is handled in the link's thread
+    ...
+    server.close()
+
+Access: every write and every command (E-stop included) needs the token, compared with
+`hmac.compare_digest`; reads are open unless `open_reads=False`. Rejected attempts are counted,
+logged (logger "brahma.hil.external") and passed to `on_reject`. Endpoints must be loopback
+unless `allow_remote=True`. A malformed request is counted and, when its sender is known (the
+link header decoded), answered with BAD_REQUEST.
+
+Topics (under the link's rig): requests on `ext/request`; replies to node N on `ext/reply/N`;
+its stream on `ext/stream/N`.
+"""
+
+from __future__ import annotations
+
+import hmac
+import ipaddress
+import logging
+import math
+import queue
+import threading
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from brahma.errors import BrahmaError, ConfigError
+from brahma.hil.external_protocol import (
+    VALUE_REASONS,
+    Ack,
+    ExtBody,
+    GetStatus,
+    ListParams,
+    ListSignals,
+    ParamInfo,
+    ParamList,
+    ReplyStatus,
+    RunCommand,
+    RunReport,
+    SetParams,
+    SignalBlock,
+    SignalFrame,
+    SignalInfo,
+    SignalList,
+    StreamRequest,
+    decode_body,
+    encode_body,
+)
+from brahma.hil.link import Link
+from brahma.hil.schema import (
+    HEADER_BYTES,
+    CommandCode,
+    External,
+    Message,
+    MessageError,
+    NodeState,
+)
+from brahma.rt.params import ParameterError, ParamServer
+from brahma.rt.taps import TapSet
+
+log = logging.getLogger("brahma.hil.external")
+
+REQUEST_TOPIC = "ext/request"
+DEFAULT_PORT = 7450
+SERVER_NODE = 0
+
+
+def reply_topic(node_id: int) -> str:
+    return f"ext/reply/{node_id}"
+
+
+def stream_topic(node_id: int) -> str:
+    return f"ext/stream/{node_id}"
+
+
+class RunControlError(BrahmaError):
+    """The target refuses a run command; the message says why (sent back as REFUSED)."""
+
+
+@runtime_checkable
+class RunControl(Protocol):
+    """What the target implements for the host. Each call comes from a server thread (not the
+    loop), must be thread-safe and return quickly, and returns the base tick it took effect at.
+
+    estop: latch every output at 0 from the next controller step after the returned tick, until
+    reset. status: the run state, current tick and live task timing (`external_timing`).
+    """
+
+    def start(self) -> int: ...
+
+    def stop(self) -> int: ...
+
+    def reset(self) -> int: ...
+
+    def estop(self) -> int: ...
+
+    def status(self) -> RunReport: ...
+
+
+@dataclass(frozen=True)
+class RejectRecord:
+    """One refused attempt: who, what, why (passed to `on_reject`, logged)."""
+
+    node_id: int
+    what: str
+    reason: str
+    time_s: float
+
+
+@dataclass
+class _Stream:
+    """One client's signal stream: names, tick stride and per-tap read state."""
+
+    names: tuple[str, ...]
+    stride: int
+    cursors: dict[str, int]
+    last_bucket: dict[str, int]
+    lost: dict[str, int]
+    frame: int = 0
+    created_s: float = field(default_factory=time.monotonic)
+    unmatched_since: float | None = None
+
+
+def check_loopback(endpoints: Sequence[str], what: str) -> None:
+    """ConfigError unless every endpoint's host is a loopback address or 'localhost'."""
+    for ep in endpoints:
+        host = ep.split("/", 1)[-1].rsplit(":", 1)[0].strip("[]")
+        try:
+            ok = host == "localhost" or ipaddress.ip_address(host).is_loopback
+        except ValueError:
+            ok = False
+        if not ok:
+            raise ConfigError(f"{what} endpoint {ep!r} is not on loopback; External Mode binds "
+                              "to 127.0.0.1 unless allow_remote=True")
+
+
+class ExternalModeServer:
+    """The target side of External Mode; see the module docstring.
+
+    link_or_endpoints: an open `Link` to share, or listen endpoint(s) for a link of its own.
+    stream_hz: signal frames per second to each streaming client; report_hz: timing reports.
+    signal_rates: sample rate (Hz) per tap, for the listing; otherwise inferred from the ticks
+    of its last samples and `base_rate_hz`.
+    apply_timeout_s: how long a write waits for its tick boundary before it is acked QUEUED.
+    """
+
+    def __init__(self, link_or_endpoints: Link | str | Sequence[str], params: ParamServer,
+                 taps: TapSet, control: RunControl, token: str, *, stream_hz: float = 25.0,
+                 report_hz: float = 5.0, base_rate_hz: float = 1000.0, rig: str = "default",
+                 node_id: int = SERVER_NODE, signal_rates: Mapping[str, float] | None = None,
+                 open_reads: bool = True, allow_remote: bool = False,
+                 apply_timeout_s: float = 1.0, max_streams: int = 8,
+                 on_reject: Callable[[RejectRecord], None] | None = None) -> None:
+        if not isinstance(token, str) or not token:
+            raise ConfigError("External Mode needs a non-empty token for writes and E-stop")
+        for name, v in (("stream_hz", stream_hz), ("report_hz", report_hz),
+                        ("base_rate_hz", base_rate_hz), ("apply_timeout_s", apply_timeout_s)):
+            if not (math.isfinite(v) and v > 0):
+                raise ConfigError(f"{name} must be > 0, got {v}")
+        if isinstance(link_or_endpoints, Link):
+            self._link, self._own_link = link_or_endpoints, False
+            endpoints: Sequence[str] = link_or_endpoints.config.listen
+        else:
+            endpoints = ((link_or_endpoints,) if isinstance(link_or_endpoints, str)
+                         else tuple(link_or_endpoints))
+            if not endpoints:
+                raise ConfigError("External Mode needs a listen endpoint, e.g. "
+                                  f"tcp/127.0.0.1:{DEFAULT_PORT}")
+            self._link, self._own_link = None, True
+        if not allow_remote:
+            check_loopback(endpoints, "listen")
+        self._endpoints = tuple(endpoints)
+        self._rig, self._node_id = rig, node_id
+        self.params, self.taps, self.control = params, taps, control
+        self._token = token.encode()
+        self.stream_hz, self.report_hz = float(stream_hz), float(report_hz)
+        self.base_rate_hz = float(base_rate_hz)
+        self._rates = dict(signal_rates or {})
+        self.open_reads = open_reads
+        self.apply_timeout_s = apply_timeout_s
+        self.max_streams = max_streams
+        self._on_reject = on_reject
+        self._queue: queue.Queue[tuple[Message, ExtBody]] = queue.Queue(maxsize=256)
+        self._streams: dict[int, _Stream] = {}
+        self._lock = threading.Lock()
+        self._counts = dict.fromkeys((
+            "requests", "writes_applied", "writes_queued", "writes_rejected", "commands",
+            "commands_refused", "auth_rejected", "malformed", "busy", "stream_frames",
+            "stream_lost", "errors"), 0)
+        self._stop = threading.Event()
+        self._threads: list[threading.Thread] = []
+        self._inbox = None
+        self._link_errors_logged = 0
+        self.last_request_s = time.monotonic()
+
+    # ---- lifecycle
+    @property
+    def link(self) -> Link:
+        if self._link is None:
+            raise BrahmaError("the External Mode server is not started")
+        return self._link
+
+    def start(self) -> ExternalModeServer:
+        if self._threads:
+            raise BrahmaError("the External Mode server is already started")
+        if self._link is None:
+            self._link = Link.open(self._node_id, rig=self._rig, listen=self._endpoints)
+        self._inbox = self._link.subscribe(REQUEST_TOPIC, callback=self._on_message,
+                                           queue_size=1)
+        self._threads = [threading.Thread(target=self._serve, name="ext:requests", daemon=True),
+                         threading.Thread(target=self._stream_loop, name="ext:stream",
+                                          daemon=True)]
+        for th in self._threads:
+            th.start()
+        log.info("External Mode server on %s (rig %r)", list(self._endpoints), self._rig)
+        return self
+
+    def close(self) -> None:
+        """Stop the threads and (if it opened it) close the link; idempotent."""
+        self._stop.set()
+        for th in self._threads:
+            th.join(2.0)
+        if self._own_link and self._link is not None:
+            self._link.close()
+
+    def __enter__(self) -> ExternalModeServer:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def counters(self) -> dict[str, int]:
+        """Requests, writes (applied/queued/rejected), commands, auth failures, malformed
+        messages (including those the link could not decode), stream frames, ..."""
+        with self._lock:
+            out = dict(self._counts)
+        if self._inbox is not None:
+            out["malformed"] += sum(self._inbox.errors.values())
+        return out
+
+    def _bump(self, name: str, n: int = 1) -> None:
+        with self._lock:
+            self._counts[name] += n
+
+    # ---- receiving (Zenoh's thread: decode, E-stop at once, queue the rest)
+    def _on_message(self, msg: Message) -> None:
+        self.last_request_s = time.monotonic()
+        self._bump("requests")
+        if not isinstance(msg.body, External):
+            self._malformed(msg, f"expected an EXTERNAL message, got {msg.kind.name}")
+            return
+        try:
+            body = decode_body(msg.body)
+        except MessageError as e:
+            status = (ReplyStatus.BAD_VALUE if e.reason in VALUE_REASONS
+                      else ReplyStatus.BAD_REQUEST)
+            self._malformed(msg, str(e), status)
+            return
+        if not isinstance(body, ListParams | ListSignals | GetStatus | RunCommand | SetParams
+                          | StreamRequest):
+            self._malformed(msg, f"{type(body).__name__} is not a request")
+            return
+        if isinstance(body, RunCommand) and body.command == CommandCode.ESTOP:
+            self._handle(msg, body)  # never behind a queue
+            return
+        try:
+            self._queue.put_nowait((msg, body))
+        except queue.Full:
+            self._bump("busy")
+            self._reply(msg, Ack(msg.seq, ReplyStatus.ERROR, text="server busy: request queue "
+                                 "full, try again"))
+
+    def _malformed(self, msg: Message, why: str,
+                   status: ReplyStatus = ReplyStatus.BAD_REQUEST) -> None:
+        self._bump("malformed")
+        log.warning("malformed External Mode request from node %d: %s", msg.node_id, why)
+        self._reply(msg, Ack(msg.seq, status, text=why[:2000]))
+
+    def _reply(self, msg: Message, body: ExtBody) -> None:
+        try:
+            self.link.publish(reply_topic(msg.node_id), encode_body(body),
+                              tick=getattr(body, "tick", -1))
+        except MessageError as e:  # e.g. a listing larger than a message
+            self._bump("errors")
+            fallback = Ack(msg.seq, ReplyStatus.ERROR, text=f"reply not sent: {e}")
+            self.link.publish(reply_topic(msg.node_id), encode_body(fallback), tick=-1)
+        except Exception as e:
+            self._bump("errors")
+            log.error("cannot reply to node %d: %s", msg.node_id, e)
+
+    def _tick(self) -> int:
+        try:
+            return self.control.status().tick
+        except Exception:
+            return -1
+
+    # ---- serving (the request thread)
+    def _serve(self) -> None:
+        while not self._stop.is_set():
+            try:
+                msg, body = self._queue.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            self._handle(msg, body)
+
+    def _handle(self, msg: Message, body: ExtBody) -> None:
+        try:
+            reply = self._answer(msg, body)
+        except Exception as e:  # a server bug must not kill the server
+            self._bump("errors")
+            log.exception("External Mode request %s failed", type(body).__name__)
+            reply = Ack(msg.seq, ReplyStatus.ERROR, text=f"{type(e).__name__}: {e}"[:2000])
+        self._reply(msg, reply)
+
+    def _authorized(self, msg: Message, token: str, what: str) -> bool:
+        if hmac.compare_digest(token.encode(), self._token):
+            return True
+        rec = RejectRecord(msg.node_id, what, "no token" if not token else "wrong token",
+                           time.monotonic())
+        self._bump("auth_rejected")
+        log.warning("External Mode: %s from node %d rejected (%s)", what, rec.node_id,
+                    rec.reason)
+        if self._on_reject is not None:
+            try:
+                self._on_reject(rec)
+            except Exception:
+                log.exception("on_reject callback failed")
+        return False
+
+    def _unauthorized(self, msg: Message) -> Ack:
+        return Ack(msg.seq, ReplyStatus.UNAUTHORIZED, text="a valid token is required for "
+                   "this request (writes, commands and E-stop)")
+
+    def _answer(self, msg: Message, body: ExtBody) -> ExtBody:
+        if isinstance(body, SetParams):
+            if not self._authorized(msg, body.token, "parameter write " +
+                                    ", ".join(w.name for w in body.writes)):
+                return self._unauthorized(msg)
+            return self._set(msg, body)
+        if isinstance(body, RunCommand):
+            if not self._authorized(msg, body.token, f"command {body.command.name}"):
+                return self._unauthorized(msg)
+            return self._command(msg, body)
+        if not self.open_reads:
+            token = getattr(body, "token", "")
+            if not self._authorized(msg, token, type(body).__name__):
+                return self._unauthorized(msg)
+        if isinstance(body, ListParams):
+            return self._list_params(msg, body)
+        if isinstance(body, ListSignals):
+            return self._list_signals(msg, body)
+        if isinstance(body, StreamRequest):
+            return self._subscribe(msg, body)
+        return replace(self.control.status(), acked_seq=msg.seq, counters=tuple(
+            self.counters().items()))
+
+    def _unknown(self, msg: Message, names: Sequence[str], known: Sequence[str],
+                 what: str) -> Ack | None:
+        missing = [n for n in names if n not in known]
+        if not missing:
+            return None
+        return Ack(msg.seq, ReplyStatus.UNKNOWN_NAME,
+                   text=f"no {what} named {missing}; known: {sorted(known)}"[:4000])
+
+    def _set(self, msg: Message, body: SetParams) -> Ack:
+        names = [w.name for w in body.writes]
+        bad = self._unknown(msg, names, self.params.names(), "parameter")
+        if bad is not None:
+            self._bump("writes_rejected")
+            return bad
+        log_start = len(self.params.change_log)
+        before = self.params.snapshot().versions
+        try:
+            self.params.request_all({w.name: w.value for w in body.writes})
+        except ParameterError as e:
+            self._bump("writes_rejected")
+            return Ack(msg.seq, ReplyStatus.BAD_VALUE, text=str(e))
+        applied = self._wait_applied(names, before, log_start)
+        if applied is None:
+            self._bump("writes_queued")
+            return Ack(msg.seq, ReplyStatus.QUEUED, text="validated and queued; takes effect at "
+                       "the next tick boundary (the run is not ticking)")
+        self._bump("writes_applied")
+        tick, versions = applied
+        return Ack(msg.seq, ReplyStatus.OK, tick=tick, text="applied",
+                   versions=tuple(versions.items()))
+
+    def _wait_applied(self, names: list[str], before: Mapping[str, int],
+                      log_start: int) -> tuple[int, dict[str, int]] | None:
+        """(tick, versions) of the apply that took these writes, or None if the run is not
+        ticking or the boundary did not come within apply_timeout_s."""
+        if self.control.status().state != NodeState.RUNNING:
+            return None
+        deadline = time.monotonic() + self.apply_timeout_s
+        log_ = self.params.change_log
+        found: dict[str, tuple[int, int]] = {}
+        pos = log_start
+        while True:
+            end = len(log_)
+            for rec in log_[pos:end]:
+                if rec.name in names and rec.name not in found and rec.version > before[rec.name]:
+                    found[rec.name] = (rec.tick, rec.version)
+            pos = end
+            if len(found) == len(names):
+                return max(t for t, _ in found.values()), {n: v for n, (_, v) in found.items()}
+            if time.monotonic() > deadline:
+                return None
+            time.sleep(0.0005)
+
+    def _command(self, msg: Message, body: RunCommand) -> Ack:
+        self._bump("commands")
+        action = {CommandCode.START: self.control.start, CommandCode.STOP: self.control.stop,
+                  CommandCode.RESET: self.control.reset,
+                  CommandCode.ESTOP: self.control.estop}[body.command]
+        try:
+            tick = action()
+        except RunControlError as e:
+            self._bump("commands_refused")
+            return Ack(msg.seq, ReplyStatus.REFUSED, tick=self._tick(), text=str(e))
+        if body.command == CommandCode.ESTOP:
+            log.warning("E-stop from node %d at tick %d", msg.node_id, tick)
+        return Ack(msg.seq, ReplyStatus.OK, tick=tick)
+
+    def _list_params(self, msg: Message, body: ListParams) -> ExtBody:
+        names = body.names or tuple(self.params.names())
+        bad = self._unknown(msg, names, self.params.names(), "parameter")
+        if bad is not None:
+            return bad
+        snap = self.params.snapshot()
+        infos = []
+        for n in names:
+            spec = self.params.spec(n)
+            infos.append(ParamInfo(n, spec.kind, spec.shape, snap[n], snap.versions[n],
+                                   spec.range, spec.unit, spec.doc, spec.choices))
+        return ParamList(msg.seq, tuple(infos))
+
+    def _list_signals(self, msg: Message, body: ListSignals) -> ExtBody:
+        names = body.names or tuple(self.taps.names())
+        bad = self._unknown(msg, names, self.taps.names(), "signal")
+        if bad is not None:
+            return bad
+        return SignalList(msg.seq, tuple(
+            SignalInfo(n, self.taps[n].shape, self._rate(n)) for n in names))
+
+    def _rate(self, name: str) -> float:
+        if name in self._rates:
+            return float(self._rates[name])
+        tap = self.taps[name]
+        n = tap.count
+        if n < 2:
+            return 0.0
+        r = tap.read_since(n - 2)
+        if len(r) < 2 or r.ticks[1] <= r.ticks[0]:
+            return 0.0
+        return self.base_rate_hz / float(r.ticks[1] - r.ticks[0])
+
+    def _subscribe(self, msg: Message, body: StreamRequest) -> Ack:
+        if not body.names:
+            with self._lock:
+                self._streams.pop(msg.node_id, None)
+            return Ack(msg.seq, ReplyStatus.OK, tick=self._tick(), text="stream stopped")
+        bad = self._unknown(msg, body.names, self.taps.names(), "signal")
+        if bad is not None:
+            return bad
+        with self._lock:
+            if msg.node_id not in self._streams and len(self._streams) >= self.max_streams:
+                return Ack(msg.seq, ReplyStatus.REFUSED,
+                           text=f"at most {self.max_streams} streams at once")
+            stride = max(1, round(self.base_rate_hz / body.sample_hz))
+            self._streams[msg.node_id] = _Stream(
+                names=body.names, stride=stride,
+                cursors={n: self.taps[n].count for n in body.names},
+                last_bucket=dict.fromkeys(body.names, -(1 << 62)),
+                lost=dict.fromkeys(body.names, 0))
+        return Ack(msg.seq, ReplyStatus.OK, tick=self._tick(),
+                   text=f"streaming {len(body.names)} signal(s), one sample per {stride} ticks")
+
+    # ---- streaming (the stream thread)
+    def _stream_loop(self) -> None:
+        period = 1.0 / self.stream_hz
+        report_every = max(1, round(self.stream_hz / self.report_hz))
+        n = 0
+        next_t = time.monotonic()
+        while not self._stop.is_set():
+            next_t += period
+            try:
+                self._stream_once(report=(n % report_every == 0))
+                self._log_link_errors()
+            except Exception:
+                self._bump("errors")
+                log.exception("External Mode stream failed")
+            n += 1
+            delay = next_t - time.monotonic()
+            if delay < -period:  # far behind: do not try to catch up
+                next_t = time.monotonic()
+            self._stop.wait(max(0.0, delay))
+
+    def _stream_once(self, report: bool) -> None:
+        with self._lock:
+            streams = dict(self._streams)
+        if not streams:
+            return
+        status = None
+        if report:
+            status = replace(self.control.status(), counters=tuple(self.counters().items()))
+        for node, st in streams.items():
+            topic = stream_topic(node)
+            if not self._still_wanted(node, st, topic):
+                continue
+            blocks = [b for b in (self._read_block(st, name) for name in st.names) if b]
+            for frame_blocks in self._split(blocks):
+                self.link.publish(topic, encode_body(SignalFrame(st.frame, frame_blocks)),
+                                  tick=self._tick_of(frame_blocks))
+                st.frame += 1
+                self._bump("stream_frames")
+            if status is not None:
+                self.link.publish(topic, encode_body(status), tick=status.tick)
+
+    def _still_wanted(self, node: int, st: _Stream, topic: str) -> bool:
+        """Drop a stream whose subscriber has been gone for 3 s (a client that died)."""
+        now = time.monotonic()
+        if now - st.created_s < 3.0 or self.link.wait_for_subscribers(topic, timeout_s=0):
+            st.unmatched_since = None
+            return True
+        st.unmatched_since = st.unmatched_since or now
+        if now - st.unmatched_since > 3.0:
+            with self._lock:
+                if self._streams.get(node) is st:
+                    del self._streams[node]
+            log.info("stream to node %d dropped: no subscriber", node)
+        return False
+
+    def _read_block(self, st: _Stream, name: str) -> SignalBlock | None:
+        """New samples of `name`, decimated to one per `stride` ticks (the first sample of each
+        tick bucket k // stride), or None if there are none."""
+        r = self.taps[name].read_since(st.cursors[name])
+        st.cursors[name] = r.cursor
+        if r.lost:
+            st.lost[name] += r.lost
+            self._bump("stream_lost", r.lost)
+        if not len(r):
+            return None
+        bucket = r.ticks // st.stride
+        keep = np.empty(len(bucket), dtype=bool)
+        keep[0] = bucket[0] != st.last_bucket[name]
+        np.not_equal(bucket[1:], bucket[:-1], out=keep[1:])  # a new run (ticks from 0) too
+        if not keep.any():
+            return None
+        st.last_bucket[name] = int(bucket[keep][-1])
+        lost, st.lost[name] = st.lost[name], 0
+        return SignalBlock(name, r.ticks[keep], r.times[keep], r.values[keep], lost)
+
+    def _split(self, blocks: list[SignalBlock]) -> list[tuple[SignalBlock, ...]]:
+        """Group blocks into frames that fit one message; split blocks that alone do not."""
+        room = self.link.config.max_message_bytes - HEADER_BYTES - 64
+        frames: list[list[SignalBlock]] = []
+        size = room + 1
+        for b in blocks:
+            for part in _chunks(b, room):
+                s = part.packed_size()
+                if size + s > room:
+                    frames.append([])
+                    size = 0
+                frames[-1].append(part)
+                size += s
+        return [tuple(f) for f in frames]
+
+    @staticmethod
+    def _tick_of(blocks: tuple[SignalBlock, ...]) -> int:
+        return max(int(b.ticks[-1]) for b in blocks)
+
+    def _log_link_errors(self) -> None:
+        if self._inbox is None:
+            return
+        n = sum(self._inbox.errors.values())
+        if n > self._link_errors_logged:
+            snap = self._inbox.snapshot()
+            log.warning("External Mode: %d undecodable message(s) on %s (last: %s)",
+                        n - self._link_errors_logged, REQUEST_TOPIC, snap["last_error"])
+            self._link_errors_logged = n
+
+
+def _chunks(block: SignalBlock, room: int) -> list[SignalBlock]:
+    if block.packed_size() <= room:
+        return [block]
+    per = 16 + block.values[0].nbytes
+    n = max(1, (room - 300) // per)
+    return [SignalBlock(block.name, block.ticks[i:i + n], block.times[i:i + n],
+                        block.values[i:i + n], block.lost if i == 0 else 0)
+            for i in range(0, len(block), n)]
