@@ -29,6 +29,7 @@ import weakref
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any
 
 import zenoh
@@ -58,13 +59,18 @@ _TOPIC = re.compile(rf"{_CHUNK}(/{_CHUNK})*")
 _ENDPOINT = re.compile(r"(tcp|udp)/(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9.-]+):(\d{1,5})")
 _INTERNAL = "_link"  # topics of the link itself (ping/pong); not for applications
 
-
+# QoS per kind: a real-time stream drops a message rather than wait for room in the send queue
+# (Zenoh waits 1 ms before dropping; the receiver counts the drop as lost), control traffic
+# waits. Express (no batching) keeps latency low; with DROP it loses back-to-back bursts when
+# the machine is loaded, which one frame per tick is not.
 _DROP, _BLOCK = zenoh.CongestionControl.DROP, zenoh.CongestionControl.BLOCK
 _RT, _DATA = zenoh.Priority.REAL_TIME, zenoh.Priority.DATA
-_QOS = {Kind.DAC_OUT: (_DROP, _RT), Kind.SENSORS_IN: (_DROP, _RT), Kind.PING: (_DROP, _RT),
-        Kind.PONG: (_DROP, _RT), Kind.HEARTBEAT: (_DROP, _DATA), Kind.COMMAND: (_BLOCK, _RT),
-        Kind.PARAM_WRITE: (_BLOCK, _DATA), Kind.PARAM_ACK: (_BLOCK, _DATA),
-        Kind.STATUS: (_BLOCK, _DATA), Kind.EXTERNAL: (_BLOCK, _DATA)}
+_QOS = MappingProxyType({
+    Kind.DAC_OUT: (_DROP, _RT), Kind.SENSORS_IN: (_DROP, _RT), Kind.PING: (_DROP, _RT),
+    Kind.PONG: (_DROP, _RT), Kind.HEARTBEAT: (_DROP, _DATA), Kind.COMMAND: (_BLOCK, _RT),
+    Kind.PARAM_WRITE: (_BLOCK, _DATA), Kind.PARAM_ACK: (_BLOCK, _DATA),
+    Kind.STATUS: (_BLOCK, _DATA), Kind.EXTERNAL: (_BLOCK, _DATA)})
+_RAW_QOS = (_BLOCK, _DATA)
 
 
 class LinkError(BrahmaError):
@@ -316,21 +322,22 @@ class Link:
             raise LinkError(f"node {self.node_id}: the link is closed")
 
     # --- publishing
-    def _outlet(self, topic: str, kind: Kind | None = None) -> _Outlet:
-        """The topic's publisher, declared on first use with the QoS of `kind` (see _QOS)."""
+    def _outlet(self, topic: str, qos: tuple[Any, Any]) -> _Outlet:
+        """The topic's publisher, declared on first use with `qos` (congestion, priority)."""
         out = self._outlets.get(topic)
         if out is None:
             with self._lock:
                 self._check_open()
                 out = self._outlets.get(topic)
                 if out is None:
-                    congestion, priority = _QOS.get(kind, _QOS[Kind.DAC_OUT])
-                    pub = self._session.declare_publisher(
-                        self.config.key(topic), congestion_control=congestion,
-                        priority=priority, express=True)
-                    out = self._outlets[topic] = _Outlet(pub)
-                    self._entities.append(pub)
+                    out = self._outlets[topic] = _Outlet(self._declare_publisher(topic, qos))
+                    self._entities.append(out.publisher)
         return out
+
+    def _declare_publisher(self, topic: str, qos: tuple[Any, Any]) -> Any:
+        congestion, priority = qos
+        return self._session.declare_publisher(self.config.key(topic), express=True,
+                                               congestion_control=congestion, priority=priority)
 
     def publish(self, topic: str, body: Body, *, tick: int) -> Message:
         """Send `body` on `topic` as data of base tick `tick`; returns the message sent.
@@ -345,7 +352,7 @@ class Link:
         return self._publish(topic, body, tick)
 
     def _publish(self, topic: str, body: Body, tick: int) -> Message:
-        out = self._outlet(topic, body.KIND)
+        out = self._outlet(topic, _QOS[body.KIND])
         with out.lock:
             msg = Message(body, self.node_id, out.seq, tick, self._clock(), self._flags)
             data = encode(msg, self.config.max_message_bytes)
@@ -355,8 +362,9 @@ class Link:
         return msg
 
     def publish_raw(self, topic: str, data: bytes) -> None:
-        """Send bytes as they are (pre-encoded or deliberately malformed); for tests and tools."""
-        out = self._outlet(topic)
+        """Send bytes as they are (pre-encoded or deliberately malformed); for tests and tools.
+        A topic first used here waits for room in the send queue rather than dropping."""
+        out = self._outlet(topic, _RAW_QOS)
         with out.lock:
             self._put(out, bytes(data))
             out.raw += 1
@@ -402,8 +410,16 @@ class Link:
 
     def wait_for_subscribers(self, topic: str, timeout_s: float = 10.0) -> bool:
         """Whether some subscriber (anywhere) matched `topic` within `timeout_s`."""
-        out = self._outlet(_topic(topic))
-        return _poll_until(lambda: out.publisher.matching_status.matching, timeout_s)
+        out = self._outlets.get(_topic(topic))
+        if out is not None:
+            return _poll_until(lambda: out.publisher.matching_status.matching, timeout_s)
+        with self._lock:  # a probe, so that the first real message still chooses the QoS
+            self._check_open()
+            probe = self._declare_publisher(topic, _RAW_QOS)
+        try:
+            return _poll_until(lambda: probe.matching_status.matching, timeout_s)
+        finally:
+            probe.undeclare()
 
     # --- round trips
     def _answer_ping(self, msg: Message) -> None:

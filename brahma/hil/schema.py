@@ -634,16 +634,17 @@ def decode(data: bytes | bytearray | memoryview, max_bytes: int = DEFAULT_MAX_BY
     n = len(data)
     if n > max_bytes:
         raise MessageError(Reason.OVERSIZED, f"{n} bytes exceeds the maximum {max_bytes}")
+    # magic and version first, so that foreign or newer messages are named as such even short
+    if not (data.startswith(MAGIC) or MAGIC.startswith(data)):
+        raise MessageError(Reason.BAD_MAGIC, f"magic {data[:4]!r}, expected {MAGIC!r}")
+    if n > len(MAGIC) and data[len(MAGIC)] != SCHEMA_VERSION:
+        raise MessageError(Reason.BAD_VERSION,
+                           f"schema version {data[len(MAGIC)]}, expected {SCHEMA_VERSION}")
     if n < HEADER_BYTES:
         raise MessageError(Reason.TRUNCATED,
                            f"{n} bytes, shorter than the {HEADER_BYTES}-byte header")
-    (magic, version, kind, flags, node_id, reserved, payload_len, seq, tick, stamp_ns,
+    (_, _, kind, flags, node_id, reserved, payload_len, seq, tick, stamp_ns,
      crc) = HEADER.unpack_from(data)
-    if magic != MAGIC:
-        raise MessageError(Reason.BAD_MAGIC, f"magic {magic!r}, expected {MAGIC!r}")
-    if version != SCHEMA_VERSION:
-        raise MessageError(Reason.BAD_VERSION,
-                           f"schema version {version}, expected {SCHEMA_VERSION}")
     if HEADER_BYTES + payload_len > max_bytes:
         raise MessageError(Reason.OVERSIZED, f"header declares {payload_len} payload bytes, "
                            f"more than the maximum message of {max_bytes} bytes allows")

@@ -122,6 +122,15 @@ def test_oversized_by_length_and_by_declared_length():
     assert e.value.reason == Reason.OVERSIZED
 
 
+def test_foreign_or_newer_messages_are_named_so_even_when_short():
+    for data, reason in ((b"hello", Reason.BAD_MAGIC), (b"BRHX", Reason.BAD_MAGIC),
+                         (b"BRHM\x02", Reason.BAD_VERSION), (b"BRH", Reason.TRUNCATED),
+                         (b"BRHM\x01", Reason.TRUNCATED)):
+        with pytest.raises(MessageError) as e:
+            decode(data)
+        assert e.value.reason == reason, data
+
+
 def test_truncated_header_and_payload():
     data = encode(msg(SensorsIn((1, 2), (3,))))
     for n in (0, 10, sch.HEADER_BYTES - 1, sch.HEADER_BYTES, len(data) - 1):

@@ -42,6 +42,7 @@ bodies = st.one_of(
     st.builds(sch.Status, st.sampled_from(sch.Severity), st.sampled_from(sch.NodeState),
               st.integers(0, 0xFFFF), text),
     st.builds(sch.Ping, st.integers(0, sch.BROADCAST)),
+    st.builds(sch.External, st.integers(0, 255), st.binary(max_size=40)),
     st.builds(sch.Pong, st.integers(0, sch.BROADCAST - 1), st.integers(0, 2**64 - 1),
               st.integers(-(2**63), 2**63 - 1)))
 
