@@ -176,10 +176,11 @@ class Sensing:
             raise ConfigError(f"sensing: expected non-negative noise levels, got {self}")
 
 
-def finger_load(hand: HandModel, finger: str = "III", joint: str = "theta5") -> Load:
+def finger_load(hand: HandModel, finger: str = "IV", joint: str = "theta5") -> Load:
     """The load of one finger joint: the links it carries held straight (later joints at 0),
     their inertia about the joint axis (parallel axes) and their gravity moment m g r, hanging
-    (the 'vertical' posture in the flexion plane). Default: the thesis's physical theta5 (H4)."""
+    (the 'vertical' posture in the flexion plane). Default: the physical theta5 of H4 (the index
+    finger, as in the bundled hybrid rig)."""
     if finger not in hand.fingers or joint not in JOINTS:
         raise ConfigError(f"finger load: expected a finger in {sorted(hand.fingers)} and a joint "
                           f"in {JOINTS}, got {finger!r}, {joint!r}")
@@ -270,7 +271,7 @@ def _check_resolved(model: DeviceModel) -> None:
 
 
 def build_named(unit: str = "bench-1", *, seed: int = 0, tolerance: bool = True,
-                load: str = "finger", finger: str = "III", joint: str = "theta5",
+                load: str = "finger", finger: str = "IV", joint: str = "theta5",
                 load_inertia: float = 1e-5, sensing: Sensing = Sensing(),
                 substep_s: float = DEFAULT_SUBSTEP_S, hand: HandModel | None = None
                 ) -> tuple[DeviceModel, np.random.SeedSequence]:

@@ -18,10 +18,10 @@ LSB = IP_BIPOLAR_10V_12BIT.lsb
 STEP = 2 * math.pi / 2000  # rad per count at the motor shaft
 
 
-def device(unit="bench-1", load=None, sensing=dm.Sensing(), substep_s=1e-4):
+def device(unit="bench-1", load=None, sensing=None, substep_s=1e-4):
     u = dm.get_unit(unit) if isinstance(unit, str) else unit
     ld = load or dm.finger_load(HAND)
-    return dm.build_device(HAND.actuator, ld, u, sensing, substep_s)
+    return dm.build_device(HAND.actuator, ld, u, sensing or dm.Sensing(), substep_s)
 
 
 def run(model, state, volts, seconds, period_s=1e-3):
@@ -56,6 +56,7 @@ def test_drawn_units_stay_within_tolerance_and_are_reproducible_by_seed():
     assert dm.draw_unit(base, 7) == dm.draw_unit(base, 7)
     m1, s1 = dm.build_named("bench-1", seed=4)
     m2, s2 = dm.build_named("bench-1", seed=4)
+    assert s1.entropy == s2.entropy and s1.spawn_key == s2.spawn_key
     m3, _ = dm.build_named("bench-1", seed=5)
     assert m1 == m2 and m1.drive != m3.drive and m1.unit == "bench-1~4"
     exact, _ = dm.build_named("bench-1", seed=4, tolerance=False)

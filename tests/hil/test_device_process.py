@@ -1,0 +1,227 @@
+"""`brahma device` as a real separate process on a loopback port, driven from this process through
+a Link and the device boards, as a target would: speed and direction at constant voltage, the
+stop at 0 V, the device's own watchdog, a killed node seen as a stale stream, and lockstep mode
+(one reply per frame, tick for tick, identical to the same model stepped here)."""
+
+import json
+import math
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+import pytest
+
+from brahma.hil import device_model as dm
+from brahma.hil.link import Link, free_local_port
+from brahma.hil.schema import Command, CommandCode, NodeState, SensorsIn
+from brahma.host import cli
+from brahma.io.codes import volts_to_code
+from brahma.io.counter import to_signed
+from brahma.io.device_board import (
+    COMMAND_TOPIC,
+    DeviceCode,
+    DeviceDac,
+    DeviceQuadrature,
+    StaleStreamError,
+    sensors_topic,
+)
+
+DEADLINE_S = 20.0
+PERIOD_S = 1e-3
+COUNTS_PER_RAD = 2000 / (2 * math.pi)
+
+
+class Device:
+    """A `brahma device` process and this side's link and boards."""
+
+    def __init__(self, rig, *args, mode="free", node_id=11):
+        port = free_local_port()
+        self.link = Link.open(1, rig=rig, listen=[f"tcp/127.0.0.1:{port}"])
+        self.stderr = tempfile.TemporaryFile(mode="w+")
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "brahma.host.cli", "device", "--node-id", str(node_id),
+             "--connect", f"tcp/127.0.0.1:{port}", "--rig", rig, "--channel", "0",
+             "--mode", mode, "--idle-timeout-s", "60", *args],
+            stdout=subprocess.PIPE, stderr=self.stderr, text=True)
+        self.dac = DeviceDac(self.link)
+        self.quad = DeviceQuadrature(self.link, self.dac)
+        self.dac.configure()
+        self.quad.configure({"mode": mode, "activate_timeout_s": DEADLINE_S})
+
+    def activate(self):
+        self.dac.activate()
+        self.quad.activate()
+
+    def stop(self):
+        """STOP command; the node's JSON summary (None if it was killed)."""
+        out = None
+        if self.proc.poll() is None:
+            self.link.publish(COMMAND_TOPIC, Command(CommandCode.STOP), tick=0)
+            try:
+                out, _ = self.proc.communicate(timeout=DEADLINE_S)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.communicate()
+        for board in (self.quad, self.dac):
+            board.release()
+        self.link.close()
+        self.stderr.close()
+        return json.loads(out) if out else None
+
+
+def drive(dev, volts, seconds, period_s=2e-3):
+    """Write `volts` every period for `seconds`, as a target loop would."""
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        dev.dac.write(volts, 0)
+        time.sleep(period_s)
+
+
+def device_speed(dev, volts, seconds=0.15):
+    """Counts per second of the device's own clock (its ticks are its periods)."""
+    drive(dev, volts, 0.3)  # accelerate
+    a = dev.quad.latest_sensors(0)
+    drive(dev, volts, seconds)
+    b = dev.quad.latest_sensors(0)
+    return (b.body.counts[0] - a.body.counts[0]) / ((b.tick - a.tick) * PERIOD_S)
+
+
+def unchanged(dev, ticks, code=None):
+    """Whether the device's count stays the same over `ticks` of its own periods, reading (and
+    writing `code` if given) every 2 ms meanwhile."""
+    first = dev.quad.latest_sensors(0)
+    while (last := dev.quad.latest_sensors(0)).tick - first.tick < ticks:
+        if code is not None:
+            dev.dac.write_codes(code, 0)
+        dev.quad.read_counts(0)
+        time.sleep(2e-3)
+    return last.body.counts == first.body.counts
+
+
+def comes_to_rest(dev, ticks=100, code=None):
+    """Whether the count stays unchanged over `ticks` device periods within the deadline."""
+    end = time.monotonic() + DEADLINE_S
+    while time.monotonic() < end:
+        if unchanged(dev, ticks, code):
+            return True
+    return False
+
+
+@pytest.fixture(scope="module")
+def free_device():
+    dev = Device("proc-free", "--watchdog-s", "0.5", "--seed", "3")
+    dev.activate()
+    yield dev
+    summary = dev.stop()
+    assert summary["mode"] == "free" and summary["ticks"] > 0
+
+
+def test_constant_voltage_turns_the_motor_in_its_direction_at_about_the_no_load_speed(
+        free_device):
+    nominal = dm.build_named("nominal")[0].nominal
+    for volts in (3.0, -3.0):
+        expected = dm.steady_speed(nominal, volts) * COUNTS_PER_RAD
+        speed = device_speed(free_device, volts)
+        assert math.copysign(1, speed) == math.copysign(1, volts)
+        assert 0.6 < speed / expected < 1.4
+
+
+def test_zero_volts_stops_the_motor_while_the_amplifier_stays_enabled(free_device):
+    drive(free_device, 3.0, 0.2)
+    assert not unchanged(free_device, 20, code=int(volts_to_code(3.0)))
+    assert comes_to_rest(free_device, 100, code=2048)  # exactly 0 V, written every period
+    assert free_device.quad.heartbeat(0).body.state == NodeState.RUNNING  # enabled
+
+
+def test_the_device_watchdog_zeroes_the_voltage_when_frames_stop(free_device):
+    free_device.quad.statuses(0)
+    drive(free_device, 3.0, 0.3)
+    moving = free_device.quad.latest_sensors(0)
+    time.sleep(0.05)
+    assert free_device.quad.latest_sensors(0).body.counts[0] > moving.body.counts[0]
+    end = time.monotonic() + DEADLINE_S  # no more writes from here
+    codes = []
+    while DeviceCode.WATCHDOG not in codes and time.monotonic() < end:
+        codes += [m.body.code for m in free_device.quad.statuses(0)]
+        free_device.quad.read_counts(0)
+        time.sleep(0.01)
+    assert DeviceCode.WATCHDOG in codes
+    assert comes_to_rest(free_device, 100)
+    assert free_device.quad.heartbeat(0).body.state == NodeState.READY
+    drive(free_device, 3.0, 0.1)  # frames again: it resumes
+    assert DeviceCode.RESUMED in [m.body.code for m in free_device.quad.statuses(0)]
+
+
+def test_a_killed_device_node_is_reported_as_a_stale_stream():
+    dev = Device("proc-kill")
+    try:
+        dev.quad.configure({"stale_after": 10, "activate_timeout_s": DEADLINE_S})
+        dev.activate()
+        drive(dev, 2.0, 0.1)
+        for _ in range(20):
+            dev.quad.read_counts(0)
+            time.sleep(2e-3)
+        dev.proc.send_signal(signal.SIGKILL)
+        dev.proc.wait(DEADLINE_S)
+        with pytest.raises(StaleStreamError, match="stale counts on channel"):
+            for _ in range(100):
+                dev.dac.write(2.0, 0)
+                dev.quad.read_counts(0)
+                time.sleep(2e-3)
+        assert dev.quad.stale_channels == (0,)
+    finally:
+        assert dev.stop() is None
+
+
+def test_lockstep_answers_each_frame_once_with_its_tick_and_matches_the_model_stepped_here():
+    seed, n = 5, 200
+    dev = Device("proc-lock", "--seed", str(seed), mode="lockstep")
+    try:
+        replies = dev.link.subscribe(sensors_topic(0), SensorsIn, queue_size=4 * n)
+        dev.quad.configure({"mode": "lockstep", "sync_timeout_s": 2.0,
+                            "activate_timeout_s": DEADLINE_S})
+        dev.activate()
+        codes = [int(volts_to_code(4.0 * math.sin(2 * math.pi * k / n))) for k in range(n)]
+        read = []
+        for c in codes:
+            dev.dac.write_codes(c, 0)
+            read.append(int(dev.quad.read_counts(0)[0]))
+        time.sleep(0.2)
+        got = [m for m in replies.drain() if m.tick >= 0]
+    finally:
+        summary = dev.stop()
+    assert [m.tick for m in got] == list(range(n))
+    assert summary["frames"] == n and summary["ticks"] == n
+    model, noise = dm.build_named("bench-1", seed=seed)
+    state = dm.initial_state(model, noise)
+    dm.read_counts(model, state), dm.read_current_code(model, state)  # the node's first reading
+    expected = []
+    for c in codes:
+        dm.set_dac_code(model, state, c)
+        dm.advance(model, state, PERIOD_S)
+        expected.append((int(to_signed(dm.read_counts(model, state))),
+                         dm.read_current_code(model, state)))
+    assert [(m.body.counts[0], m.body.adc_codes[0]) for m in got] == expected
+    assert read == [c for c, _ in expected]  # activation zeroed the counter at count 0
+    assert max(read) > 1000 and min(read) < max(read)  # it moved, both ways
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--channel", "16"], "channel"),
+    (["--mode", "sometimes"], "mode"),
+    (["--unit", "bench-9"], "unknown device unit"),
+    (["--load", "spring"], "unknown load"),
+    (["--period-s", "0"], "period_s"),
+])
+def test_bad_device_options_are_refused_without_a_traceback(args, words, capsys):
+    port = free_local_port()
+    code = cli.main(["device", "--node-id", "3", "--listen", f"tcp/127.0.0.1:{port}", *args])
+    err = capsys.readouterr().err
+    assert code == 2 and words in err and "Traceback" not in err
+
+
+def test_a_device_needs_an_endpoint(capsys):
+    assert cli.main(["device", "--node-id", "3"]) == 2
+    assert "--listen or --connect" in capsys.readouterr().err
