@@ -236,8 +236,8 @@ class DemoTarget:
 
     def stop(self) -> int:
         with self._lock:
-            self.executive.request_stop()
-            if self._thread is not None:
+            if self.running:  # a stop request with no run would end the next run at once
+                self.executive.request_stop()
                 self._thread.join(5.0)
             return self.tick
 
@@ -280,6 +280,7 @@ class DemoTargetProcess:
     def __init__(self, token: str, *args: str, port: int | None = None,
                  ready_timeout_s: float = 30.0, idle_timeout_s: float = 300.0) -> None:
         self.endpoint = f"tcp/127.0.0.1:{port or free_local_port()}"
+        self.token = token
         self._stderr = tempfile.TemporaryFile(mode="w+")
         cmd = [sys.executable, "-m", "brahma.hil.demo_target", "--listen", self.endpoint,
                "--token", token, "--idle-timeout-s", str(idle_timeout_s), *args]
