@@ -42,6 +42,7 @@ from brahma.logs import RunLogWriter
 from brahma.model.params import HandModel, load_hand
 from brahma.model.plant import build_plant
 from brahma.rt import (
+    Applied,
     Executive,
     ExecutiveConfig,
     FunctionTask,
@@ -54,6 +55,7 @@ from brahma.rt import (
     RunStatus,
     TapSet,
 )
+from brahma.rt.rtsetup import ThreadRestore, apply_thread, restore_thread
 
 PLANT_TAPS = ("joint_angle", "motor_angle", "voltage", "motor_torque")
 CONTROLLER_TAPS = ("reference", "measured_angle", "error", "command", "dac_code", "counts")
@@ -86,6 +88,8 @@ class TargetOptions:
     status_every_s: a one-line status on `out` this often (0: never).
     tap_capacity: samples each tap's ring holds between two drains of the log pump.
     log_drain_s: how often the log pump drains the taps in a real-time run.
+    helper_fifo_priority: SCHED_FIFO priority of the log writer and pump threads when `rt`
+        requests SCHED_FIFO (below the tasks'; None: leave them at the normal scheduler).
     """
 
     mode: str = "synchronous"
@@ -98,6 +102,7 @@ class TargetOptions:
     status_every_s: float = 2.0
     tap_capacity: int = 8192
     log_drain_s: float = 0.02
+    helper_fifo_priority: int | None = 1
 
 
 class ControllerTask:
@@ -181,6 +186,7 @@ class TargetResult:
     trace_path: Path | None
     trace_dropped: dict[str, int]
     errors: list[str]
+    helper_fifo: Applied | None = None  # SCHED_FIFO of the log writer and pump threads
 
     @property
     def ok(self) -> bool:
@@ -199,7 +205,9 @@ class TargetResult:
                 "realtime": r.realtime, "ticks": r.ticks, "wall_s": r.wall_s, "cpu_s": r.cpu_s,
                 "cpu_share": r.cpu_share,
                 "tasks": {t.name: asdict(t) for t in r.reports()},
-                "rt": r.rt.lines(),
+                "rt": r.rt.lines() + ([] if self.helper_fifo is None else [
+                    f"helper threads SCHED_FIFO: ok={self.helper_fifo.ok} "
+                    f"({self.helper_fifo.detail})"]),
                 "fault": None if r.fault is None else {
                     "task": r.fault.task, "tick": r.fault.tick, "message": r.fault.message},
                 "safe_state_errors": list(r.safe_state_errors),
@@ -214,6 +222,10 @@ class TargetResult:
                  f"plant {sc.base_rate_hz:g} Hz ({sc.integrator}, {self.substeps} substep(s)), "
                  f"controller {sc.base_rate_hz / sc.controller_divisor:g} Hz",
                  r.table()]
+        if self.helper_fifo is not None:
+            h = self.helper_fifo
+            lines.append(f"[log writer, log pump threads] SCHED_FIFO: "
+                         f"{'ok' if h.ok else 'FAILED'} ({h.detail})")
         if self.lag is not None:
             lines.append("state behind the counts the controller read, its tick minus the "
                          "controller's (0: its own tick, 1: the plant had stepped first, < 0: "
@@ -321,6 +333,25 @@ class Target:
         if self._ran:
             raise RuntimeError("a Target runs once; build a new one")
         self._ran = True
+        helper, restore = self._helper_priority()
+        try:
+            return self._run(duration_s, helper)
+        finally:
+            if restore is not None:
+                restore_thread(restore)
+
+    def _helper_priority(self) -> tuple[Applied | None, ThreadRestore | None]:
+        """The log writer and log pump threads inherit the calling thread's policy: make it
+        SCHED_FIFO at `helper_fifo_priority` while they are created, so that other processes
+        cannot preempt a helper thread while it holds the GIL the real-time thread waits for
+        (bench/bench_target.py measured it: 5x fewer skipped ticks under load)."""
+        opt = self.options
+        if opt.rt.fifo_priority is None or opt.helper_fifo_priority is None:
+            return None, None
+        thread_rt, restore = apply_thread(RtSettings.none(), opt.helper_fifo_priority)
+        return thread_rt.sched_fifo, restore
+
+    def _run(self, duration_s: float | None, helper: Applied | None) -> TargetResult:
         opt = self.options
         writer = None
         if opt.log_path is not None:
@@ -351,7 +382,8 @@ class Target:
             if pump.error is not None:
                 errors.append(f"log pump: {pump.error!r}")
             self.boards.shut_down()
-            target_result = None if result is None else self._result(result, pump, errors)
+            target_result = None if result is None else self._result(result, pump, errors,
+                                                                     helper)
             if writer is not None:
                 try:
                     if target_result is not None:
@@ -390,7 +422,8 @@ class Target:
               f"skipped {self.plant_task.gaps:>5}  |ref-meas| max {_maxabs(st.error):.2e} rad"
               f"  |u| max {_maxabs(st.u):5.2f} V{log}", file=self.out, flush=True)
 
-    def _result(self, run: RunResult, pump: LogPump, errors: list[str]) -> TargetResult:
+    def _result(self, run: RunResult, pump: LogPump, errors: list[str],
+                helper: Applied | None) -> TargetResult:
         if run.safe_state_errors:
             errors.extend(f"safe state: {e}" for e in run.safe_state_errors)
         ref = self.controller_task.reference.copy()
@@ -404,5 +437,6 @@ class Target:
             log_path=self.options.log_path, log_samples=sum(pump.samples.values()),
             log_lost=sum(pump.lost.values()), log_dropped=pump.dropped,
             param_changes=pump.param_changes, trace_path=self.options.trace_path,
-            trace_dropped={} if run.trace is None else run.trace.dropped(), errors=errors)
+            trace_dropped={} if run.trace is None else run.trace.dropped(), errors=errors,
+            helper_fifo=helper)
 
