@@ -140,20 +140,34 @@ class ControllerTask:
 
 
 class PlantTask:
-    """The plant's step: DAC pins -> one fixed step -> encoder shafts."""
+    """The plant's step: DAC pins -> one fixed step -> encoder shafts.
+
+    Physics does not skip time: if the executive skipped ticks after an overrun, `catch_up`
+    (a boundary hook, so it runs before the controller reads the counters) steps the missed
+    ticks with the DAC output that was latched during them, so the plant state always belongs
+    to the tick it is labelled with; only the controller's samples are missed."""
 
     name = "plant"
 
     def __init__(self, node: PlantNode, state: PlantNodeState, boards: SimBoardSet,
-                 taps: TapSet, sensor_tick: Mailbox[int]) -> None:
+                 taps: TapSet, sensor_tick: Mailbox[int], period_s: float) -> None:
         self.node, self.state, self.boards = node, state, boards
         self.sensor_tick = sensor_tick
+        self.period_s = period_s  # the executive's base period: t = tick * period_s
         self.last_tick = -1
-        self.gaps = 0  # ticks the plant did not step (skipped after overruns)
+        self.caught_up = 0  # ticks stepped late, after the executive skipped them
         self._taps = [taps[n] for n in PLANT_TAPS]
 
     def step(self, tick: int, t: float) -> None:
-        self.gaps += tick - self.last_tick - 1
+        self._advance(tick, t)
+
+    def catch_up(self, tick: int) -> None:
+        """Boundary hook: step the ticks last_tick + 1 .. tick - 1 that were not run."""
+        for k in range(self.last_tick + 1, tick):
+            self._advance(k, k * self.period_s)
+            self.caught_up += 1
+
+    def _advance(self, tick: int, t: float) -> None:
         node, st = self.node, self.state
         volts = self.boards.dac_volts()
         st.volts[:] = volts  # the input held over this step; the taps show the state at t
@@ -174,6 +188,7 @@ class TargetResult:
     run: RunResult
     scenario: Scenario
     substeps: int
+    caught_up: int  # plant ticks stepped late (PlantTask.catch_up)
     lag: LagSummary | None
     final_reference: np.ndarray
     final_measured_error: np.ndarray  # reference - measured angle, last controller sample
@@ -211,6 +226,7 @@ class TargetResult:
                 "fault": None if r.fault is None else {
                     "task": r.fault.task, "tick": r.fault.tick, "message": r.fault.message},
                 "safe_state_errors": list(r.safe_state_errors),
+                "plant_ticks_caught_up": self.caught_up,
                 "counts_state_offset_ticks": {str(k): v for k, v in self.offsets().items()}}
 
     def summary(self) -> str:
@@ -226,6 +242,8 @@ class TargetResult:
             h = self.helper_fifo
             lines.append(f"[log writer, log pump threads] SCHED_FIFO: "
                          f"{'ok' if h.ok else 'FAILED'} ({h.detail})")
+        lines.append(f"plant ticks stepped late, after the executive skipped them: "
+                     f"{self.caught_up} (in the boundary hook: their time counts in <tick>)")
         if self.lag is not None:
             lines.append("state behind the counts the controller read, its tick minus the "
                          "controller's (0: its own tick, 1: the plant had stepped first, < 0: "
@@ -288,16 +306,17 @@ class Target:
         self._servo_state = self.servo.create_state()
         self.controller_task = ControllerTask(self.servo, self._servo_state, self.boards,
                                               self.params, self.taps, self._sensor_tick)
-        self.plant_task = PlantTask(self.plant, self._plant_state, self.boards, self.taps,
-                                    self._sensor_tick)
-        self.executive = Executive(ExecutiveConfig(
+        config = ExecutiveConfig(
             base_rate_hz=sc.base_rate_hz, mode=opt.mode, realtime=opt.realtime,  # type: ignore[arg-type]
             overrun=opt.overrun, rt=opt.rt,
-            trace_capacity=opt.trace_steps if opt.trace_path is not None else 0),
-            params=self.params)
+            trace_capacity=opt.trace_steps if opt.trace_path is not None else 0)
+        self.plant_task = PlantTask(self.plant, self._plant_state, self.boards, self.taps,
+                                    self._sensor_tick, config.base_period_s)
+        self.executive = Executive(config, params=self.params)
         self.executive.add_task(self.controller_task, divisor=sc.controller_divisor)
         self.executive.add_task(self.plant_task)
         self.executive.add_boundary_hook(self.schedule)
+        self.executive.add_boundary_hook(self.plant_task.catch_up)
         self._pump: LogPump | None = None
         if not opt.realtime:  # as fast as possible: the executive drains the taps itself
             drain_every = max(1, min(opt.tap_capacity // 2, 256))
@@ -419,8 +438,9 @@ class Target:
             log = (f"  log {sum(pump.samples.values())} samples ({sum(pump.lost.values())} "
                    f"lost, {pump.dropped} dropped)")
         print(f"[target] t {tick * self.scenario.base_period_s:8.2f} s  tick {tick:>8}  "
-              f"skipped {self.plant_task.gaps:>5}  |ref-meas| max {_maxabs(st.error):.2e} rad"
-              f"  |u| max {_maxabs(st.u):5.2f} V{log}", file=self.out, flush=True)
+              f"caught up {self.plant_task.caught_up:>5}  |ref-meas| max "
+              f"{_maxabs(st.error):.2e} rad  |u| max {_maxabs(st.u):5.2f} V{log}",
+              file=self.out, flush=True)
 
     def _result(self, run: RunResult, pump: LogPump, errors: list[str],
                 helper: Applied | None) -> TargetResult:
@@ -432,6 +452,7 @@ class Target:
         joint_err = ref - last_joint[-1] if len(last_joint) else np.zeros(0)
         return TargetResult(
             run=run, scenario=self.scenario, substeps=self.plant.substeps,
+            caught_up=self.plant_task.caught_up,
             lag=self._sensor_tick.lag_summary(), final_reference=ref,
             final_measured_error=self._servo_state.error.copy(), final_joint_error=joint_err,
             log_path=self.options.log_path, log_samples=sum(pump.samples.values()),

@@ -119,6 +119,15 @@ def test_realtime_run_ends_at_zero_volts(realtime_run):
     check_safe_end(realtime_run[1], "completed")
 
 
+def test_realtime_run_plant_never_skips_time(realtime_run):
+    """Skipped ticks (overruns on a loaded machine) cost controller samples, not plant time:
+    the plant's taps hold every tick up to the last."""
+    log = read_log(realtime_run[1])
+    last = log.timing[-1]["ticks"] - 1  # the last tick the executive ran
+    for name in ("joint_angle", "motor_angle", "motor_torque"):
+        assert log.signals[name].ticks.tolist() == list(range(last + 1)), name
+
+
 def test_trace_is_chrome_trace_json(realtime_run):
     doc = json.loads(realtime_run[2].read_text())
     events = doc["traceEvents"]

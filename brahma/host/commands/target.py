@@ -16,7 +16,7 @@ from brahma.hil.target import Target, TargetOptions
 from brahma.hil.target_params import load_params_file, param_specs
 from brahma.model.params import load_hand
 from brahma.model.plant import ARMATURES, COUPLINGS, resolve_fingers
-from brahma.rt import RtSettings
+from brahma.rt import OverrunPolicy, RtSettings
 
 _DESCRIPTION = """\
 Run the target: the simulated fingers with their drives (plant, every 1 ms) and the servo
@@ -97,6 +97,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "a list like -40x12,-50x12,-60x12 (default nominal)")
     p.add_argument("--mode", choices=("synchronous", "multitask"), default="synchronous",
                    help="one thread, or a thread per task as in §6 (default synchronous)")
+    p.add_argument("--overrun", choices=("skip", "catch_up", "stop"), default="skip",
+                   help="after a step ends past its deadline: skip the missed controller "
+                        "samples (the plant still steps every tick), run them back to back, "
+                        "or stop the run (default skip)")
     p.add_argument("--no-rt", action="store_true",
                    help="request no real-time settings (no SCHED_FIFO, mlockall, gc freeze)")
     p.add_argument("--afap", action="store_true",
@@ -143,7 +147,8 @@ def build_target(args: argparse.Namespace) -> Target:
                         eigenvalues=args.eigs, reference=args.reference,
                         integrator=args.integrator, substeps=args.substeps)
     rt = RtSettings.none() if args.no_rt else RtSettings(fifo_priority=args.fifo_priority)
-    options = TargetOptions(mode=args.mode, realtime=not args.afap, rt=rt, log_path=args.log,
+    options = TargetOptions(mode=args.mode, realtime=not args.afap, rt=rt,
+                            overrun=OverrunPolicy(args.overrun), log_path=args.log,
                             trace_path=args.trace, trace_steps=args.trace_steps,
                             status_every_s=args.status_every)
     params_file = None
