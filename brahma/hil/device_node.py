@@ -16,11 +16,13 @@ Two modes:
   frame's tick: the count at the end of that period. Sync frames (negative tick) are answered
   with the current reading, without advancing.
 
-Both publish a heartbeat every `heartbeat_s` (READY, RUNNING while the amplifier is enabled,
-ESTOP, FAULT) and Status reports (`DeviceCode`). Commands: STOP ends the run (exit 0; a JSON
-summary on stdout), ESTOP disables the amplifier until RESET, RESET puts the motor back at rest
-at count 0, START is accepted and ignored. With `idle_timeout_s` > 0, a node that received no
-DAC frame and no command for that long exits 3, so no orphan stays behind.
+Every message carries FLAG_SIMULATED: the node is a stand-in, and its data says so (a node
+reading a real motor would not set it). Both modes publish a heartbeat every `heartbeat_s`
+(READY, RUNNING while the amplifier is enabled, ESTOP, FAULT) and Status reports
+(`DeviceCode`; a status's tick is that of the last sample sent before it). Commands: STOP ends
+the run (exit 0; a JSON summary on stdout), ESTOP disables the amplifier until RESET, RESET puts
+the motor back at rest at count 0, START is accepted and ignored. With `idle_timeout_s` > 0, a
+node that received no DAC frame and no command for that long exits 3, so no orphan stays behind.
 """
 
 from __future__ import annotations
@@ -107,7 +109,7 @@ class DeviceNode:
         self.model, self.state, self.config = model, state, config
         self._owns_link = link is None
         self.link = link or Link.open(config.node_id, rig=config.rig, listen=config.listen,
-                                      connect=config.connect)
+                                      connect=config.connect, simulated=True)
         k = config.channel
         self._dac = self.link.subscribe(DAC_TOPIC, DacOut, queue_size=1024)
         self._commands = self.link.subscribe(COMMAND_TOPIC, Command)
@@ -122,6 +124,7 @@ class DeviceNode:
         self._beat = 0
         self._last_activity = now_ns()
         self._reading = (0, 0)
+        self._tick = -1  # tick of the last sample published: a status follows that sample
         self._sample()
 
     # --- pieces shared by both modes
@@ -143,7 +146,7 @@ class DeviceNode:
 
     def _report(self, severity: Severity, code: DeviceCode, text: str) -> None:
         self.link.publish(self._status_topic, Status(severity, self._node_state(), int(code),
-                                                     text), tick=self.counts["ticks"])
+                                                     text), tick=self._tick)
 
     def _node_state(self) -> NodeState:
         if self._estop:
@@ -218,7 +221,8 @@ class DeviceNode:
         P = round(cfg.period_s * 1e9)
         spin = round(cfg.spin_s * 1e9)
         watchdog = round(cfg.watchdog_s * 1e9)
-        beat_every = max(1, round(cfg.heartbeat_s / cfg.period_s))
+        beat_ns = round(cfg.heartbeat_s * 1e9)
+        next_beat = 0
         rec = self.recorder
         last_frame_ns: int | None = None
         next_overrun_report = 0
@@ -233,11 +237,12 @@ class DeviceNode:
                 dm.advance(self.model, self.state, (k - k_prev) * cfg.period_s)
                 self._sample()
             self._publish_sensors(k)
+            self._tick = k
             self.counts["ticks"] += 1
             frame = None
             while (m := self._dac.poll()) is not None:
                 if m.tick >= 0:
-                    frame = m
+                    frame = m if frame is None or m.seq > frame.seq else frame  # the newest
                 else:
                     self.counts["sync_frames"] += 1
             if frame is not None:
@@ -258,8 +263,9 @@ class DeviceNode:
                              f"no DAC frame for {cfg.watchdog_s} s: amplifier disabled (0 V)")
             if not self._handle_commands():
                 return EXIT_OK
-            if k % beat_every == 0:
+            if start >= next_beat:
                 self._heartbeat()
+                next_beat = start + beat_ns
             if self._idle(start):
                 return self._idle_exit()
             end = now_ns()
@@ -296,6 +302,7 @@ class DeviceNode:
                     self._sample()
                     self.counts["ticks"] += 1
                 self._publish_sensors(m.tick)
+                self._tick = m.tick
                 self.counts["replies"] += 1
                 rec.add(time.monotonic_ns() - start, start - m.stamp_ns)
                 m = self._dac.poll()

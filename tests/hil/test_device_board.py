@@ -12,8 +12,11 @@ import pytest
 from brahma.hil import device_model as dm
 from brahma.hil.device_node import DeviceNode, NodeConfig
 from brahma.hil.link import Link, free_local_port
+from brahma.hil.schema import Command, CommandCode, NodeState
 from brahma.io import DacBoard, DriverConfigError, LifecycleState, QuadratureBoard
 from brahma.io.device_board import (
+    COMMAND_TOPIC,
+    DeviceCode,
     DeviceDac,
     DeviceLinkError,
     DeviceQuadrature,
@@ -217,3 +220,40 @@ def test_a_device_on_another_dac_channel_is_counted_on_the_mapped_counter_channe
         counts = quad.read_counts().tolist()
         assert counts[2] > 50 and counts[0] == counts[1] == counts[3] == 0
         assert quad.latest_sensors(2).node_id == 11
+
+
+def test_estop_holds_the_motor_against_frames_until_reset_puts_it_back_at_count_zero(rig):
+    node, target, dac, quad = rig
+    dac.configure()
+    quad.configure()
+    dac.activate()
+    quad.activate()
+    for _ in range(50):
+        dac.write(2.0, 0)
+        time.sleep(2 * PERIOD_S)
+    target.publish(COMMAND_TOPIC, Command(CommandCode.ESTOP, target_node=11), tick=0)
+    until = time.monotonic() + DEADLINE_S
+    while quad.heartbeat(0).body.state != NodeState.ESTOP and time.monotonic() < until:
+        dac.write(2.0, 0)
+        time.sleep(2 * PERIOD_S)
+    assert quad.heartbeat(0).body.state == NodeState.ESTOP
+    assert DeviceCode.ESTOP in [m.body.code for m in quad.statuses(0)]
+    for _ in range(100):  # frames keep coming: the amplifier stays off
+        dac.write(2.0, 0)
+        time.sleep(2 * PERIOD_S)
+    assert not node.node.state.enabled and node.node.state.omega_m == 0.0
+    assert int(quad.read_counts(0)[0]) > 50
+    target.publish(COMMAND_TOPIC, Command(CommandCode.RESET), tick=0)  # broadcast
+    until = time.monotonic() + DEADLINE_S
+    reset = []
+    while not reset and time.monotonic() < until:
+        reset = [m for m in quad.statuses(0) if m.body.code == DeviceCode.RESET]
+        time.sleep(2 * PERIOD_S)
+    while quad.latest_sensors(0).tick <= reset[0].tick and time.monotonic() < until:
+        time.sleep(2 * PERIOD_S)  # samples after the reset have later ticks
+    assert paced_reads(quad, 3) == [0, 0, 0]
+    dac.write(2.0, 0)  # and it runs again
+    for _ in range(50):
+        dac.write(2.0, 0)
+        time.sleep(2 * PERIOD_S)
+    assert int(quad.read_counts(0)[0]) > 50

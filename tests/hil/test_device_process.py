@@ -15,7 +15,7 @@ import pytest
 
 from brahma.hil import device_model as dm
 from brahma.hil.link import Link, free_local_port
-from brahma.hil.schema import Command, CommandCode, NodeState, SensorsIn
+from brahma.hil.schema import FLAG_SIMULATED, Command, CommandCode, NodeState, SensorsIn
 from brahma.host import cli
 from brahma.io.codes import volts_to_code
 from brahma.io.counter import to_signed
@@ -193,6 +193,7 @@ def test_lockstep_answers_each_frame_once_with_its_tick_and_matches_the_model_st
     finally:
         summary = dev.stop()
     assert [m.tick for m in got] == list(range(n))
+    assert all(m.flags & FLAG_SIMULATED and m.node_id == 11 for m in got)
     assert summary["frames"] == n and summary["ticks"] == n
     model, noise = dm.build_named("bench-1", seed=seed)
     state = dm.initial_state(model, noise)
