@@ -10,11 +10,12 @@ minus its own tick (0 in synchronous mode unless ticks were skipped).
     .venv/bin/python bench/bench_target.py --seconds 10
 
 The 60 s acceptance run, `brahma target --duration 60 --log /tmp/run.mcap --trace
-/tmp/trace.json`, ran on the 2-core shared VM while other sessions' work ran (load average 3.3
-before, 2.5 after). Its printed summary is `ACCEPTANCE_RUN_60S` below (the bench prints it
-too): 2.1 % of the plant ticks skipped after overruns, plant step 232 us mean / 470 us p99,
-tick wake-up latency p99 0.56 ms, p99.9 3.9 ms, CPU share 0.54; every requested real-time
-setting took effect; the log kept all 323 648 samples.
+/tmp/trace.json`, ran on the 2-core shared VM while other sessions' work ran (load average 4.3
+before, 3.8 after). Its printed summary is `ACCEPTANCE_RUN_60S` below (the bench prints it
+too): 516 of 60 000 ticks (0.86 %) skipped after overruns, each stepped late by the plant so
+its taps hold every tick; the controller missed 90 of 15 000 samples; plant step 268 us mean /
+570 us p99; tick wake-up latency p99 0.16 ms, p99.9 0.57 ms, max 9.5 ms; CPU share 0.63; every
+requested real-time setting took effect; the log (28 MB) kept all 329 462 samples.
 """
 
 from __future__ import annotations
@@ -28,19 +29,21 @@ from brahma.hil.target import Target, TargetOptions, TargetResult
 from brahma.rt.result import TABLE_HEAD, table_row
 
 ACCEPTANCE_RUN_60S = """\
-brahma target: completed after 60000 ticks (60.000 s simulated, wall 60.042 s); synchronous, real time; plant 1000 Hz (imex_midpoint, 1 substep(s)), controller 250 Hz
+brahma target: completed after 60000 ticks (60.000 s simulated, wall 60.041 s); synchronous, real time; plant 1000 Hz (imex_midpoint, 1 substep(s)), controller 250 Hz
 task       div    runs   ovr  skip    exec min/mean/p99/max (us)    latency p50/p99/p99.9/max (us)
-controller   4   14783     9   217      100.0/218.0/362.4/1063.4           8.3/541.3/3057.7/8057.2
-plant        1   58737   692  1263     103.4/232.0/469.8/10554.9          11.5/659.8/3923.4/8395.0
-<tick>       1   58737   703  1263     108.1/303.3/665.2/10583.7           0.0/560.2/3902.3/8034.0
-status completed, 60000 ticks, wall 60.042 s, cpu share 0.544
-mlockall: ok (VmLck 802408 kB)
-gc freeze/disable: ok (125412 objects frozen, collector disabled)
+controller   4   14910     9    90      105.5/182.1/309.5/1605.5           8.3/214.1/1595.0/7915.7
+plant        1   59484   268   516     142.2/267.7/570.1/13011.9          9.5/351.4/1570.9/25188.5
+<tick>       1   59484   271   516     161.2/332.6/770.1/25790.1            0.0/157.3/572.4/9463.0
+status completed, 60000 ticks, wall 60.041 s, cpu share 0.630
+mlockall: ok (VmLck 810384 kB)
+gc freeze/disable: ok (134612 objects frozen, collector disabled)
 [executive] SCHED_FIFO: ok (read back policy 1, priority 80); affinity: off (not requested); timer slack: ok (read back 0 ns)
-lag of the plant state behind the counts the controller read (ticks: reads): {0: 14479, 1: 115, 2: 75, 3: 48, 4: 42, 5: 21, 6: 2, 17: 1}
-tracking at the end: max |ref - measured| 0.000175 rad, max |ref - joint| 0.0223 rad (max |ref| 1 rad)
-log /tmp/run.mcap: 323648 samples, 0 lost (overwritten in a tap), 0 dropped (writer behind), 0 parameter changes after the initial values
-trace /tmp/trace.json (steps dropped from the ring: {'controller': 4783, 'plant': 48737})
+[log writer, log pump threads] SCHED_FIFO: ok (read back policy 1, priority 1)
+plant ticks stepped late, after the executive skipped them: 516 (in the boundary hook: their time counts in <tick>)
+state behind the counts the controller read, its tick minus the controller's (0: its own tick, 1: the plant had stepped first, < 0: the plant was behind; ticks: reads): {0: 14910}
+tracking at the end: max |ref - measured| 0.000156 rad, max |ref - joint| 0.0223 rad (max |ref| 1 rad)
+log /tmp/run.mcap: 329462 samples, 0 lost (overwritten in a tap), 0 dropped (writer behind), 0 parameter changes after the initial values
+trace /tmp/trace.json (steps dropped from the ring: {'controller': 4910, 'plant': 49484})
 """  # noqa: E501
 
 CONFIGS = (("synchronous", "imex_midpoint"), ("multitask", "imex_midpoint"),

@@ -430,6 +430,7 @@ class Target:
         self.taps["dac_code"].write(tick, t, self.boards.dac_codes())
 
     def _status(self) -> None:
+        """The periodic status line (and a "progress" record in the log's /timing)."""
         st = self._servo_state
         pump = self._pump
         tick = self.plant_task.last_tick
@@ -437,6 +438,11 @@ class Target:
         if pump is not None and pump.writer is not None:
             log = (f"  log {sum(pump.samples.values())} samples ({sum(pump.lost.values())} "
                    f"lost, {pump.dropped} dropped)")
+            pump.writer.write_timing({
+                "kind": "progress", "tick": tick, "plant_ticks_caught_up":
+                    self.plant_task.caught_up, "max_abs_error_rad": _maxabs(st.error),
+                "max_abs_command_v": _maxabs(st.u), "log_samples": sum(pump.samples.values()),
+                "log_lost": sum(pump.lost.values()), "log_dropped": pump.dropped})
         print(f"[target] t {tick * self.scenario.base_period_s:8.2f} s  tick {tick:>8}  "
               f"caught up {self.plant_task.caught_up:>5}  |ref-meas| max "
               f"{_maxabs(st.error):.2e} rad  |u| max {_maxabs(st.u):5.2f} V{log}",

@@ -54,6 +54,7 @@ def check_log_structure(path: Path) -> None:
     assert initial["reference.amplitude"].value == list(EQ_4_17_STEPS)
     summary = [t for t in log.timing if t.get("kind") == "summary"]
     assert len(summary) == 1 and {"plant", "controller"} <= set(summary[0]["tasks"])
+    assert log.timing[-1] is summary[0]  # the summary is the last timing record
     # ... and the mcap library reads the same file through its summary and footer
     with open(path, "rb") as f:
         reader = make_reader(f)
@@ -113,6 +114,13 @@ def test_realtime_run_log_holds_every_tap_and_parameter(realtime_run):
 
 def test_realtime_run_tracks_the_steps(realtime_run):
     check_tracking(realtime_run[1])
+
+
+def test_realtime_run_logs_progress_records(realtime_run):
+    progress = [t for t in read_log(realtime_run[1]).timing if t.get("kind") == "progress"]
+    assert len(progress) >= 1  # a status line every 1 s of a 2.5 s run
+    assert all(p["log_lost"] == 0 for p in progress)
+    assert [p["tick"] for p in progress] == sorted(p["tick"] for p in progress)
 
 
 def test_realtime_run_ends_at_zero_volts(realtime_run):
@@ -206,7 +214,7 @@ def test_a_diverging_plant_faults_to_the_safe_state(tmp_path: Path):
     assert "status fault" in proc.stdout and "PlantDivergedError" in proc.stdout
     log = read_log(path)
     assert log.complete
-    assert [t["status"] for t in log.timing] == ["fault"]
+    assert [t["status"] for t in log.timing if t["kind"] == "summary"] == ["fault"]
     assert np.all(log.signals["voltage"].values[-1] == 0.0)
     assert np.all(log.signals["dac_code"].values[-1] == 2048)
 
