@@ -30,6 +30,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Self
 
 import numpy as np
 from scipy.linalg import expm
@@ -102,7 +103,8 @@ def reference(shape: str, amplitude: float, period_s: float, t: float) -> float:
 
 
 class MotorTask:
-    """The plant: x <- Ad x + Bd u every tick (exact ZOH of the linear motor)."""
+    """The plant: x <- Ad x + Bd u per tick (exact ZOH of the linear motor); over ticks the loop
+    skipped too, so the state at tick k is the state at time k·dt."""
 
     name = "plant"
 
@@ -115,6 +117,7 @@ class MotorTask:
         self.p = p
         self.x = np.zeros(n)
         self.u = 0.0
+        self._last_tick = -1
         self._speed = taps.add("speed", decimation=1)
         self._torque = taps.add("torque", decimation=1)
 
@@ -123,8 +126,13 @@ class MotorTask:
         self.u = 0.0
 
     def step(self, tick: int, t: float) -> None:
+        steps = 1 if self._last_tick < 0 or tick <= self._last_tick else min(
+            tick - self._last_tick, 1000)
+        self._last_tick = tick
         x = self.x
-        self.x = self.Ad @ x + self.Bd[:, 0] * self.u
+        for _ in range(steps):
+            x = self.Ad @ x + self.Bd[:, 0] * self.u
+        self.x = x
         p = self.p
         self._speed.write(tick, t, self.x[1])
         self._torque.write(tick, t, p.Km * (self.u - p.Kb * self.x[1]) / p.Ra)
@@ -270,30 +278,26 @@ class DemoTarget:
         return RunReport(state, self.tick, text, tuple(t.timing() for t in self.timed))
 
 
-class DemoTargetProcess:
-    """The demo target in a child process, for tests and benchmarks:
+class ReadyProcess:
+    """A child process that prints one JSON line {"ready": true, ...} on stdout when it is up
+    (the demo target, `brahma dashboard`); its stderr goes to a temporary file."""
 
-        with DemoTargetProcess("s3cret", "--autostart") as target:
-            client = ExternalModeClient.connect(target.endpoint, token="s3cret")
-    """
-
-    def __init__(self, token: str, *args: str, port: int | None = None,
-                 ready_timeout_s: float = 30.0, idle_timeout_s: float = 300.0) -> None:
-        self.endpoint = f"tcp/127.0.0.1:{port or free_local_port()}"
-        self.token = token
+    def __init__(self, cmd: Sequence[str], ready_timeout_s: float = 30.0) -> None:
         self._stderr = tempfile.TemporaryFile(mode="w+")
-        cmd = [sys.executable, "-m", "brahma.hil.demo_target", "--listen", self.endpoint,
-               "--token", token, "--idle-timeout-s", str(idle_timeout_s), *args]
-        self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                                     stderr=self._stderr, text=True)
+        self.proc = subprocess.Popen(list(cmd), stdin=subprocess.DEVNULL,
+                                     stdout=subprocess.PIPE, stderr=self._stderr, text=True)
         line: list[str] = []
         reader = threading.Thread(target=lambda: line.append(self.proc.stdout.readline()),
                                   daemon=True)
         reader.start()
         reader.join(ready_timeout_s)
-        if not line or '"ready": true' not in line[0]:
+        try:
+            self.ready = json.loads(line[0]) if line else {}
+        except json.JSONDecodeError:
+            self.ready = {}
+        if self.ready.get("ready") is not True:
             self.close()
-            raise RuntimeError(f"demo target did not start: {self.stderr()[-2000:]}")
+            raise RuntimeError(f"{' '.join(cmd[:4])} did not start: {self.stderr()[-2000:]}")
 
     def stderr(self) -> str:
         self._stderr.seek(0)
@@ -312,11 +316,27 @@ class DemoTargetProcess:
             self.proc.stdout.close()
         return self.proc.returncode
 
-    def __enter__(self) -> DemoTargetProcess:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+class DemoTargetProcess(ReadyProcess):
+    """The demo target in a child process, for tests and benchmarks:
+
+        with DemoTargetProcess("s3cret", "--autostart") as target:
+            client = ExternalModeClient.connect(target.endpoint, token="s3cret")
+    """
+
+    def __init__(self, token: str, *args: str, port: int | None = None,
+                 ready_timeout_s: float = 30.0, idle_timeout_s: float = 300.0) -> None:
+        self.endpoint = f"tcp/127.0.0.1:{port or free_local_port()}"
+        self.token = token
+        super().__init__([sys.executable, "-m", "brahma.hil.demo_target", "--listen",
+                          self.endpoint, "--token", token, "--idle-timeout-s",
+                          str(idle_timeout_s), *args], ready_timeout_s)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -252,6 +252,8 @@ class DashboardHub:
     async def pump(self) -> None:
         """Push data at update_hz and parameters when they change, until cancelled."""
         period = 1.0 / self.update_hz
+        loop = asyncio.get_running_loop()
+        next_t = loop.time()
         n = 0
         while True:
             msg = self.take()
@@ -265,7 +267,8 @@ class DashboardHub:
                             param_json(p) for p in self.params]})
                 except (BrahmaError, TimeoutError) as e:
                     log.warning("dashboard: parameters not refreshed: %s", e)
-            await asyncio.sleep(period)
+            next_t = max(next_t + period, loop.time())  # absolute times; never a burst
+            await asyncio.sleep(next_t - loop.time())
 
     async def serve_socket(self, ws: WebSocket) -> None:
         await ws.accept()

@@ -104,8 +104,8 @@ function renderReport(r) {
   const body = $("timing").tBodies[0];
   body.replaceChildren(...r.tasks.map((t) => {
     const tr = document.createElement("tr");
-    const exec = [t.exec_mean_us, t.exec_p99_us, t.exec_max_us].map((x) => x.toFixed(1));
-    for (const v of [t.name, t.rate_hz, t.runs, exec.join(" / "), t.overruns, t.skipped]) {
+    const exec = [t.exec_mean_us, t.exec_p99_us, t.exec_max_us].map((x) => x.toFixed(x < 100 ? 1 : 0));
+    for (const v of [t.name, t.rate_hz, t.runs, exec.join("/"), t.overruns, t.skipped]) {
       const td = document.createElement("td"); td.textContent = v; tr.append(td);
     }
     if (t.overruns > 0) tr.cells[4].className = "bad";
