@@ -125,7 +125,8 @@ def saturation_figure(setup: ControlSetup, cases: dict):
         ax[r, 0].legend(fontsize=8)
         for a in ax[r]:
             a.set_xlim(t0 - 0.05, t0 + 0.4)
-    fig.suptitle("Voltage limit ±10 V active (nonlinear plant, BDF)")
+    fig.suptitle("Voltage limit ±10 V active (nonlinear plant; continuous servo by BDF, "
+                 "discrete servo at 4 ms)")
     return fig
 
 

@@ -299,8 +299,11 @@ def _saturation(out: ExperimentOutput) -> None:
         f"{g['bdf']['back_calculation']['overshoot']:.2%}); conditional integration also "
         f"({s3['discrete_4ms']['conditional']['overshoot']:.2%}, "
         f"{g['discrete_4ms']['conditional']['overshoot']:.2%}) but chatters at the limit "
-        "(figure). The alternatives §4.7 names — smoother references or smaller eigenvalues — "
-        "avoid the limit altogether (next section).")
+        "(figure). The discrete servo without anti-windup winds up more: "
+        f"{s3['discrete_4ms']['none']['overshoot']:.1%} and "
+        f"{g['discrete_4ms']['none']['overshoot']:.1%} overshoot. The alternatives §4.7 "
+        "names, smoother references or smaller eigenvalues, avoid the limit altogether (next "
+        "section).")
 
 
 def _fastest(out: ExperimentOutput) -> None:
