@@ -298,7 +298,7 @@ class ExternalModeClient:
         if self._stream is stream:
             self._stream = None
             if not self._link.closed:
-                self._request(StreamRequest((), 1.0), Ack)
+                self._request(StreamRequest((), 1.0), Ack, timeout_s=min(1.0, self.timeout_s))
 
     # ---- design on the host, upload to the target
     def upload_gains_for_eigs(self, model: str | Path | LinearModel,

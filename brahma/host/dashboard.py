@@ -14,6 +14,7 @@ A Starlette app served by uvicorn on 127.0.0.1. It talks to the target through o
                     {"op": "eigs", "id", "eigs": "-8+8j,-20", "token"}
                     {"op": "select", "signals": [...]}         (extra signals to stream)
 
+Only pages served by the dashboard itself may open the socket (the Origin must be its host).
 Every write and command from a page must carry the dashboard's token (checked here with
 `hmac.compare_digest` on every message); a dashboard started without a token is read-only. The
 target checks its own token again. Samples are pushed at `update_hz` (default 20 frames/s).
@@ -32,6 +33,7 @@ from collections.abc import AsyncIterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+from urllib.parse import urlsplit
 
 import numpy as np
 import uvicorn
@@ -70,9 +72,11 @@ class Scope:
                    parts[2] if len(parts) == 3 else "")
 
 
-DEFAULT_SCOPES = (Scope("reference and response", ("reference", "position"), "rad"),
+# the signal names of the demo target and of `brahma target`; those a target lacks are left out
+DEFAULT_SCOPES = (Scope("reference and response", ("reference", "position", "joint_angle"),
+                        "rad"),
                   Scope("error", ("error",), "rad"), Scope("voltage", ("voltage",), "V"),
-                  Scope("torque", ("torque",), "N m"))
+                  Scope("torque", ("torque", "motor_torque"), "N m"))
 
 
 def _finite_list(a: np.ndarray) -> list:
@@ -129,6 +133,7 @@ class DashboardHub:
         self._pending: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
         self._report: RunReport | None = None
         self._lock = threading.Lock()
+        self._stream_lock = threading.Lock()
         self._sockets: dict[int, WebSocket] = {}
         self._ids = itertools.count()
         self.params: list[ParamInfo] = client.params()
@@ -144,19 +149,18 @@ class DashboardHub:
         self._report = report
 
     def _wanted(self) -> tuple[str, ...]:
-        extra = sorted(set().union(*self._selected.values())) if self._selected else []
+        extra = sorted(set().union(*list(self._selected.values())))
         return tuple(dict.fromkeys([*self._base, *extra]))
 
     def restream(self) -> None:
         """(Re)subscribe if the wanted signals changed (blocking: call in a thread)."""
-        names = self._wanted()
-        if names == self._streamed and self._stream is not None:
-            return
-        if not names:
-            return
-        self._stream = self.client.stream(names, self._on_frame, sample_hz=self.sample_hz,
-                                          on_report=self._on_report)
-        self._streamed = names
+        with self._stream_lock:
+            names = self._wanted()
+            if not names or (names == self._streamed and self._stream is not None):
+                return
+            self._stream = self.client.stream(names, self._on_frame, sample_hz=self.sample_hz,
+                                              on_report=self._on_report)
+            self._streamed = names
 
     def take(self) -> dict[str, Any] | None:
         """The samples and report gathered since the last call, as a data message."""
@@ -271,6 +275,11 @@ class DashboardHub:
             await asyncio.sleep(next_t - loop.time())
 
     async def serve_socket(self, ws: WebSocket) -> None:
+        origin = ws.headers.get("origin")
+        if origin is not None and urlsplit(origin).netloc != ws.headers.get("host"):
+            log.warning("dashboard: WebSocket from origin %r refused", origin)
+            await ws.close(code=1008)  # another site's page must not read the target
+            return
         await ws.accept()
         sid = next(self._ids)
         await ws.send_text(json.dumps(self.init_message()))

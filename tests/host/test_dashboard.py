@@ -12,6 +12,7 @@ import pytest
 with warnings.catch_warnings():  # starlette's notice about httpx, the test client's transport
     warnings.simplefilter("ignore")
     from starlette.testclient import TestClient
+    from starlette.websockets import WebSocketDisconnect
 
 from brahma.control.linear_model import save_linear_model
 from brahma.errors import ConfigError
@@ -121,6 +122,16 @@ def test_a_dashboard_without_a_token_is_read_only(fresh, target):
         assert fresh.status().state.name == "RUNNING"
     finally:
         client.close()
+
+
+def test_a_page_from_another_origin_cannot_open_the_socket(dashboard):
+    http, _ = dashboard
+    with pytest.raises(WebSocketDisconnect) as e, http.websocket_connect(
+            "/ws", headers={"origin": "http://evil.example"}) as ws:
+        ws.receive_json()
+    assert e.value.code == 1008
+    with http.websocket_connect("/ws", headers={"origin": "http://testserver"}) as ws:
+        assert ws.receive_json()["type"] == "init"
 
 
 def test_scope_option_syntax():

@@ -97,10 +97,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "a list like -40x12,-50x12,-60x12 (default nominal)")
     p.add_argument("--mode", choices=("synchronous", "multitask"), default="synchronous",
                    help="one thread, or a thread per task as in §6 (default synchronous)")
-    p.add_argument("--overrun", choices=("skip", "catch_up", "stop"), default="skip",
-                   help="after a step ends past its deadline: skip the missed controller "
-                        "samples (the plant still steps every tick), run them back to back, "
-                        "or stop the run (default skip)")
+    p.add_argument("--overrun", choices=("catch_up", "skip", "stop"), default="catch_up",
+                   help="after a step ends past its deadline: run the missed ticks back to "
+                        "back (default), skip them (lost to plant and controller alike), or "
+                        "stop the run")
     p.add_argument("--no-rt", action="store_true",
                    help="request no real-time settings (no SCHED_FIFO, mlockall, gc freeze)")
     p.add_argument("--afap", action="store_true",

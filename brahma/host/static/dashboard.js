@@ -206,11 +206,23 @@ function makeScope(root, title, signals, unit) {
   return sc;
 }
 
+// the lines of a scope: one per scalar signal, one per component of a vector signal
+function lines(sc) {
+  const shapes = new Map((state.init ? state.init.signals : []).map((s) => [s.name, s.shape]));
+  const out = [];
+  for (const n of sc.signals) {
+    const shape = shapes.get(n) || [];
+    if (!shape.length) out.push({ name: n, comp: null, label: n });
+    else for (let i = 0; i < shape[0]; i++) out.push({ name: n, comp: i, label: `${n}[${i}]` });
+  }
+  return out;
+}
+
 function drawLegend(sc) {
-  sc.legend.replaceChildren(...sc.signals.map((n, i) => {
+  sc.legend.replaceChildren(...lines(sc).map((l, i) => {
     const s = document.createElement("span");
     s.innerHTML = `<i style="background:${COLORS[i % COLORS.length]}"></i>`;
-    s.append(n);
+    s.append(l.label);
     return s;
   }));
   if (!sc.signals.length) sc.legend.textContent = sc.title === "selected signal" ? "" : "no such signals on this target";
@@ -257,21 +269,18 @@ function drawScope(sc) {
   g.save();
   g.beginPath(); g.rect(pad.l, pad.t, pw, ph); g.clip();
   g.lineWidth = 1.5;
-  sc.signals.forEach((n, j) => {
-    const s = state.series[n];
+  lines(sc).forEach((l, j) => {
+    const s = state.series[l.name];
     if (!s || !s.t.length) return;
-    const width = Array.isArray(s.v[0]) ? s.v[0].length : 1;
-    for (let c2 = 0; c2 < width; c2++) {
-      g.strokeStyle = COLORS[(j + c2) % COLORS.length];
-      g.beginPath();
-      let pen = false;
-      for (let i = firstIndex(s.t, t0); i < s.t.length; i++) {
-        const v = width > 1 || Array.isArray(s.v[i]) ? s.v[i][c2] : s.v[i];
-        if (v === null) { pen = false; continue; }
-        if (pen) g.lineTo(X(s.t[i]), Y(v)); else { g.moveTo(X(s.t[i]), Y(v)); pen = true; }
-      }
-      g.stroke();
+    g.strokeStyle = COLORS[j % COLORS.length];
+    g.beginPath();
+    let pen = false;
+    for (let i = firstIndex(s.t, t0); i < s.t.length; i++) {
+      const v = l.comp === null ? s.v[i] : s.v[i][l.comp];
+      if (v === null || v === undefined) { pen = false; continue; }
+      if (pen) g.lineTo(X(s.t[i]), Y(v)); else { g.moveTo(X(s.t[i]), Y(v)); pen = true; }
     }
+    g.stroke();
   });
   g.restore();
   g.strokeStyle = "#9ca3af"; g.strokeRect(pad.l + 0.5, pad.t + 0.5, pw, ph);
