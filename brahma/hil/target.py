@@ -81,6 +81,9 @@ class TargetOptions:
     """How the target runs (what runs is the `Scenario`).
 
     mode: "synchronous" (one thread) or "multitask" (a thread per task, §6).
+    overrun: after a late step, "catch_up" (default: run the missed ticks back to back, so no
+        tick is lost and the outputs equal an as-fast-as-possible run's), "skip" (the missed
+        ticks are lost to every task, see `PlantTask`) or "stop".
     realtime: False = as fast as possible (synchronous only; for tests and offline runs).
     rt: the real-time settings to request (RtSettings.none() for none).
     log_path, trace_path: the MCAP run log and the Perfetto/Chrome trace JSON (None: none).
@@ -95,7 +98,7 @@ class TargetOptions:
     mode: str = "synchronous"
     realtime: bool = True
     rt: RtSettings = field(default_factory=RtSettings)
-    overrun: OverrunPolicy = field(default_factory=OverrunPolicy)
+    overrun: OverrunPolicy = field(default_factory=lambda: OverrunPolicy("catch_up"))
     log_path: Path | None = None
     trace_path: Path | None = None
     trace_steps: int = 10_000
@@ -142,30 +145,25 @@ class ControllerTask:
 class PlantTask:
     """The plant's step: DAC pins -> one fixed step -> encoder shafts.
 
-    Physics does not skip time: if the executive skipped ticks after an overrun, `catch_up`
-    (a boundary hook, so it runs before the controller reads the counters) steps the missed
-    ticks with the DAC output that was latched during them, so the plant state always belongs
-    to the tick it is labelled with; only the controller's samples are missed."""
+    Each step advances the plant by one base period. Under the default overrun policy
+    ("catch_up") the executive runs every tick, late ones back to back, so the plant's time is
+    the tick clock's. Under "skip" the skipped ticks are lost to every task: the plant's
+    simulated time falls behind the tick clock by `lost` ticks (reported; the taps are stamped
+    with the tick they were written at)."""
 
     name = "plant"
 
     def __init__(self, node: PlantNode, state: PlantNodeState, boards: SimBoardSet,
-                 taps: TapSet, sensor_tick: Mailbox[int], period_s: float) -> None:
+                 taps: TapSet, sensor_tick: Mailbox[int]) -> None:
         self.node, self.state, self.boards = node, state, boards
         self.sensor_tick = sensor_tick
-        self.period_s = period_s  # the executive's base period: t = tick * period_s
         self.last_tick = -1
-        self.caught_up = 0  # ticks stepped late, after the executive skipped them
+        self.lost = 0  # ticks the executive skipped: plant time behind the tick clock
         self._taps = [taps[n] for n in PLANT_TAPS]
 
     def step(self, tick: int, t: float) -> None:
+        self.lost += tick - self.last_tick - 1
         self._advance(tick, t)
-
-    def catch_up(self, tick: int) -> None:
-        """Boundary hook: step the ticks last_tick + 1 .. tick - 1 that were not run."""
-        for k in range(self.last_tick + 1, tick):
-            self._advance(k, k * self.period_s)
-            self.caught_up += 1
 
     def _advance(self, tick: int, t: float) -> None:
         node, st = self.node, self.state
@@ -188,7 +186,7 @@ class TargetResult:
     run: RunResult
     scenario: Scenario
     substeps: int
-    caught_up: int  # plant ticks stepped late (PlantTask.catch_up)
+    plant_lost: int  # ticks skipped under the "skip" policy: plant time behind the ticks
     lag: LagSummary | None
     final_reference: np.ndarray
     final_measured_error: np.ndarray  # reference - measured angle, last controller sample
@@ -226,7 +224,7 @@ class TargetResult:
                 "fault": None if r.fault is None else {
                     "task": r.fault.task, "tick": r.fault.tick, "message": r.fault.message},
                 "safe_state_errors": list(r.safe_state_errors),
-                "plant_ticks_caught_up": self.caught_up,
+                "plant_ticks_lost": self.plant_lost,
                 "counts_state_offset_ticks": {str(k): v for k, v in self.offsets().items()}}
 
     def summary(self) -> str:
@@ -242,8 +240,9 @@ class TargetResult:
             h = self.helper_fifo
             lines.append(f"[log writer, log pump threads] SCHED_FIFO: "
                          f"{'ok' if h.ok else 'FAILED'} ({h.detail})")
-        lines.append(f"plant ticks stepped late, after the executive skipped them: "
-                     f"{self.caught_up} (in the boundary hook: their time counts in <tick>)")
+        if self.plant_lost:
+            lines.append(f"plant ticks lost to skipped ticks: {self.plant_lost} (the plant's "
+                         "simulated time is that far behind the tick clock)")
         if self.lag is not None:
             lines.append("state behind the counts the controller read, its tick minus the "
                          "controller's (0: its own tick, 1: the plant had stepped first, < 0: "
@@ -311,12 +310,11 @@ class Target:
             overrun=opt.overrun, rt=opt.rt,
             trace_capacity=opt.trace_steps if opt.trace_path is not None else 0)
         self.plant_task = PlantTask(self.plant, self._plant_state, self.boards, self.taps,
-                                    self._sensor_tick, config.base_period_s)
+                                    self._sensor_tick)
         self.executive = Executive(config, params=self.params)
         self.executive.add_task(self.controller_task, divisor=sc.controller_divisor)
         self.executive.add_task(self.plant_task)
         self.executive.add_boundary_hook(self.schedule)
-        self.executive.add_boundary_hook(self.plant_task.catch_up)
         self._pump: LogPump | None = None
         if not opt.realtime:  # as fast as possible: the executive drains the taps itself
             drain_every = max(1, min(opt.tap_capacity // 2, 256))
@@ -439,12 +437,12 @@ class Target:
             log = (f"  log {sum(pump.samples.values())} samples ({sum(pump.lost.values())} "
                    f"lost, {pump.dropped} dropped)")
             pump.writer.write_timing({
-                "kind": "progress", "tick": tick, "plant_ticks_caught_up":
-                    self.plant_task.caught_up, "max_abs_error_rad": _maxabs(st.error),
+                "kind": "progress", "tick": tick, "plant_ticks_lost": self.plant_task.lost,
+                "max_abs_error_rad": _maxabs(st.error),
                 "max_abs_command_v": _maxabs(st.u), "log_samples": sum(pump.samples.values()),
                 "log_lost": sum(pump.lost.values()), "log_dropped": pump.dropped})
         print(f"[target] t {tick * self.scenario.base_period_s:8.2f} s  tick {tick:>8}  "
-              f"caught up {self.plant_task.caught_up:>5}  |ref-meas| max "
+              f"lost {self.plant_task.lost:>5}  |ref-meas| max "
               f"{_maxabs(st.error):.2e} rad  |u| max {_maxabs(st.u):5.2f} V{log}",
               file=self.out, flush=True)
 
@@ -458,7 +456,7 @@ class Target:
         joint_err = ref - last_joint[-1] if len(last_joint) else np.zeros(0)
         return TargetResult(
             run=run, scenario=self.scenario, substeps=self.plant.substeps,
-            caught_up=self.plant_task.caught_up,
+            plant_lost=self.plant_task.lost,
             lag=self._sensor_tick.lag_summary(), final_reference=ref,
             final_measured_error=self._servo_state.error.copy(), final_joint_error=joint_err,
             log_path=self.options.log_path, log_samples=sum(pump.samples.values()),

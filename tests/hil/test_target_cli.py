@@ -127,13 +127,15 @@ def test_realtime_run_ends_at_zero_volts(realtime_run):
     check_safe_end(realtime_run[1], "completed")
 
 
-def test_realtime_run_plant_never_skips_time(realtime_run):
-    """Skipped ticks (overruns on a loaded machine) cost controller samples, not plant time:
-    the plant's taps hold every tick up to the last."""
+def test_realtime_run_loses_no_tick(realtime_run):
+    """Late ticks run back to back (the default overrun policy): every tick is in the log."""
     log = read_log(realtime_run[1])
-    last = log.timing[-1]["ticks"] - 1  # the last tick the executive ran
-    for name in ("joint_angle", "motor_angle", "motor_torque"):
-        assert log.signals[name].ticks.tolist() == list(range(last + 1)), name
+    last = log.timing[-1]["ticks"] - 1
+    assert last == 2499
+    for name in PLANT_TAPS:
+        extra = [last + 1] if name == "voltage" else []
+        assert log.signals[name].ticks.tolist() == list(range(last + 1)) + extra, name
+    assert log.signals["reference"].ticks.tolist() == list(range(0, last + 1, 4))
 
 
 def test_trace_is_chrome_trace_json(realtime_run):
@@ -152,26 +154,28 @@ def test_trace_is_chrome_trace_json(realtime_run):
     assert len(plant_ticks) > 3 * len(ctrl_ticks) and plant_ticks == sorted(plant_ticks)
 
 
-def test_as_fast_as_possible_runs_are_complete_and_deterministic(tmp_path: Path):
-    logs = []
-    for i in range(2):
-        path = tmp_path / f"afap{i}.mcap"
-        proc = run_target("--afap", "--duration", "2", "--log", str(path), "--status-every",
-                          "0")
-        assert proc.returncode == 0, proc.stderr
-        assert "as fast as possible" in proc.stdout
-        logs.append(read_log(path))
-    check_log_structure(tmp_path / "afap0.mcap")
-    check_tracking(tmp_path / "afap0.mcap")
-    sig = logs[0].signals
-    for name in PLANT_TAPS:  # every sample: nothing skipped, nothing lost
-        extra = 1 if name == "voltage" else 0  # + the safe-state sample
-        assert sig[name].ticks.tolist() == list(range(2000)) + [2000] * extra, name
+def test_as_fast_as_possible_run_is_complete_and_equals_the_realtime_run(realtime_run,
+                                                                         tmp_path: Path):
+    """Nothing skipped or lost, and timing changes when things happen, never what is computed:
+    the real-time run (late ticks caught up) and this one give bit-identical signals."""
+    path = tmp_path / "afap.mcap"
+    proc = run_target("--afap", "--duration", "2", "--log", str(path), "--status-every", "0")
+    assert proc.returncode == 0, proc.stderr
+    assert "as fast as possible" in proc.stdout
+    check_log_structure(path)
+    check_tracking(path)
+    fast, real = read_log(path).signals, read_log(realtime_run[1]).signals
+    for name in PLANT_TAPS:
+        extra = [2000] if name == "voltage" else []  # + the safe-state sample
+        assert fast[name].ticks.tolist() == list(range(2000)) + extra, name
     for name in CONTROLLER_TAPS:
         extra = [2000] if name == "dac_code" else []
-        assert sig[name].ticks.tolist() == list(range(0, 2000, 4)) + extra, name
-    for name in TAPS:  # the same calls in the same order: bit-identical signals
-        np.testing.assert_array_equal(sig[name].values, logs[1].signals[name].values)
+        assert fast[name].ticks.tolist() == list(range(0, 2000, 4)) + extra, name
+    for name in TAPS:
+        keep = fast[name].ticks < 2000
+        n = int(np.sum(keep))
+        np.testing.assert_array_equal(real[name].ticks[:n], fast[name].ticks[keep])
+        np.testing.assert_array_equal(real[name].values[:n], fast[name].values[keep], name)
 
 
 def _lines(stream, q: queue.Queue) -> None:

@@ -167,28 +167,13 @@ def test_controller_sees_only_quantized_counts_and_plant_only_dac_volts():
     assert np.any(np.abs(volts.values) > 1.0)
 
 
-def test_the_plant_steps_the_ticks_the_executive_skipped():
-    """After skipped ticks the boundary hook steps them (with the DAC output latched during
-    them) before anything reads the counters: the same state as stepping every tick."""
-    runs = []
-    for skip in (False, True):
-        target = Target(Scenario(), afap())
-        target.boards.bring_up()
-        target.boards.write_codes(np.full(12, 2048 + 400))  # about +1.95 V on every motor
-        task = target.plant_task
-        for k in range(12):
-            if skip and 3 <= k < 9:
-                continue  # ticks 3..8 skipped by the executive
-            task.catch_up(k)
-            task.step(k, k * 1e-3)
-        runs.append(target)
-    full, skipped = runs
-    assert skipped.plant_task.caught_up == 6 and full.plant_task.caught_up == 0
-    np.testing.assert_array_equal(skipped._plant_state.x, full._plant_state.x)
-    ticks = _read(skipped, "joint_angle").ticks
-    assert ticks.tolist() == list(range(12))
-    np.testing.assert_array_equal(skipped.boards.read_counts(), full.boards.read_counts())
-    assert np.any(full.boards.read_counts() != 0)
+def test_skipped_ticks_are_counted_as_lost_plant_time():
+    target = Target(Scenario(), afap())
+    target.boards.bring_up()
+    for k in (0, 1, 2, 7, 8, 12):  # the executive skipped 3..6 and 9..11
+        target.plant_task.step(k, k * 1e-3)
+    assert target.plant_task.lost == 7
+    assert _read(target, "joint_angle").ticks.tolist() == [0, 1, 2, 7, 8, 12]
 
 
 def test_parameter_file_schedule_takes_effect_at_its_tick(tmp_path: Path, design):
