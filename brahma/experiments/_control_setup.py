@@ -94,7 +94,7 @@ SCENARIOS = MappingProxyType({s.name: s for s in (
     Scenario("step", "Step of Eq. 4.17, nominal set (Fig. 4.3-4.8)", "step", "nominal",
              STEP_EQ_4_17, 0.1, 1.0),
     Scenario("pulse", "Pulse of the Eq. 4.17 amplitudes, period 1 s (Fig. 4.9-4.14)", "pulse",
-             "nominal", STEP_EQ_4_17, 0.1, 2.1),
+             "nominal", STEP_EQ_4_17, 0.1, 2.0),
     Scenario("sine", "Half-wave sine, 5 rad/s, Eq. 4.17 amplitudes (Fig. 4.15-4.20)", "sine",
              "nominal", STEP_EQ_4_17, 0.1, 2.6),
     Scenario("set1", "Step at 0.5 s, set 1 {-20, -30, -40}x12 (Fig. 4.21)", "step", "set1",
