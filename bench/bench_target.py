@@ -18,8 +18,10 @@ the ticks after them ran late, back to back (the latency columns count that late
 1.9 ms, p99.9 10 ms, max 18 ms, from stalls of the VM); plant step 264 us mean / 672 us p99,
 controller step 187 / 398 us; CPU share 0.62; every requested real-time setting took effect;
 the controller always read the plant state of its own tick; the log (28 MB) kept all 330 002
-samples. An earlier 60 s run with `--overrun skip` (the same code otherwise, load 4.3) lost
-516 ticks (0.86 %) and had a tick latency of p99 0.16 ms, p99.9 0.57 ms.
+samples. An earlier 60 s run under the skip policy (an earlier version, whose plant stepped
+the skipped ticks in a boundary hook; load 4.3) skipped 516 ticks (0.86 %), with a tick
+latency of p99 0.16 ms, p99.9 0.57 ms: skipping keeps the latency short, catching up keeps
+every tick.
 """
 
 from __future__ import annotations
