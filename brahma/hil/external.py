@@ -13,7 +13,7 @@ blocking the writer) and the target's `RunControl`.
     server.close()
 
 Access: every write and every command (E-stop included) needs the token, compared with
-`hmac.compare_digest`; reads are open unless `open_reads=False`. Rejected attempts are counted,
+`hmac.compare_digest`; reads (listings, status, streams) are open. Rejected attempts are counted,
 logged (logger "brahma.hil.external") and passed to `on_reject`. Endpoints must be loopback
 unless `allow_remote=True`. A malformed request is counted and, when its sender is known (the
 link header decoded), answered with BAD_REQUEST.
@@ -161,7 +161,7 @@ class ExternalModeServer:
                  taps: TapSet, control: RunControl, token: str, *, stream_hz: float = 25.0,
                  report_hz: float = 5.0, base_rate_hz: float = 1000.0, rig: str = "default",
                  node_id: int = SERVER_NODE, signal_rates: Mapping[str, float] | None = None,
-                 open_reads: bool = True, allow_remote: bool = False,
+                 allow_remote: bool = False,
                  apply_timeout_s: float = 1.0, max_streams: int = 8,
                  on_reject: Callable[[RejectRecord], None] | None = None) -> None:
         if not isinstance(token, str) or not token:
@@ -189,7 +189,6 @@ class ExternalModeServer:
         self.stream_hz, self.report_hz = float(stream_hz), float(report_hz)
         self.base_rate_hz = float(base_rate_hz)
         self._rates = dict(signal_rates or {})
-        self.open_reads = open_reads
         self.apply_timeout_s = apply_timeout_s
         self.max_streams = max_streams
         self._on_reject = on_reject
@@ -354,10 +353,6 @@ class ExternalModeServer:
             if not self._authorized(msg, body.token, f"command {body.command.name}"):
                 return self._unauthorized(msg)
             return self._command(msg, body)
-        if not self.open_reads:
-            token = getattr(body, "token", "")
-            if not self._authorized(msg, token, type(body).__name__):
-                return self._unauthorized(msg)
         if isinstance(body, ListParams):
             return self._list_params(msg, body)
         if isinstance(body, ListSignals):
