@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import sys
 import threading
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -121,6 +122,16 @@ class ControllerTask:
         self.reference = np.zeros(node.m)
         self.last_tick = -1
         self._taps = [taps[n] for n in CONTROLLER_TAPS]
+
+    @property
+    def error(self) -> np.ndarray:
+        """theta_ref - measured angle at the last controller step (rad)."""
+        return self.state.error
+
+    @property
+    def command(self) -> np.ndarray:
+        """The last commanded voltages (V)."""
+        return self.state.u
 
     def step(self, tick: int, t: float) -> None:
         snap = self.params.snapshot()
@@ -274,7 +285,13 @@ class Target:
 
     def __init__(self, scenario: Scenario | None = None, options: TargetOptions | None = None,
                  *, hand: HandModel | None = None, params_file: ParamsFile | None = None,
-                 out: TextIO | None = None) -> None:
+                 out: TextIO | None = None, boards: SimBoardSet | None = None,
+                 controller: Callable[[Target], ControllerTask] | None = None) -> None:
+        """`boards` replaces the simulated board set (same interface, e.g. some channels on
+        device nodes); `controller(target)` builds the controller-period task in place of the
+        local `ControllerTask` (e.g. one that exchanges the board I/O with a controller node,
+        `brahma.hil.remote_io`): it needs `step`, `reference`, `error`, `command`, `last_tick`
+        and writes the CONTROLLER_TAPS."""
         self.scenario = sc = scenario or Scenario()
         self.options = opt = options or TargetOptions()
         self.out = out or sys.stderr
@@ -288,7 +305,7 @@ class Target:
         self.plant = PlantNode(model, sc.base_period_s, sc.integrator, sc.substeps)
         self.servo = ServoNode(self.design.K, self.design.E, self.plant.encoder,
                                sc.controller_period_s)
-        self.boards = SimBoardSet(m, self.plant.encoder)
+        self.boards = boards if boards is not None else SimBoardSet(m, self.plant.encoder)
         self.params = ParamServer()
         initial = default_values(sc, self.joint_names, self.design.K)
         if params_file is not None:
@@ -303,8 +320,9 @@ class Target:
         self._sensor_tick: Mailbox[int] = Mailbox("sensor tick", initial=0, initial_tick=0)
         self._plant_state = self.plant.create_state()
         self._servo_state = self.servo.create_state()
-        self.controller_task = ControllerTask(self.servo, self._servo_state, self.boards,
-                                              self.params, self.taps, self._sensor_tick)
+        self.controller_task = controller(self) if controller is not None else \
+            ControllerTask(self.servo, self._servo_state, self.boards, self.params, self.taps,
+                           self._sensor_tick)
         config = ExecutiveConfig(
             base_rate_hz=sc.base_rate_hz, mode=opt.mode, realtime=opt.realtime,  # type: ignore[arg-type]
             overrun=opt.overrun, rt=opt.rt,
@@ -322,6 +340,12 @@ class Target:
         self.executive.add_safe_state(self._safe_state)
         self._ran = False
         self._stop_requested = threading.Event()
+
+    @property
+    def log_writer(self) -> RunLogWriter | None:
+        """The run log's writer while `run` is running (None before, or without a log): for
+        event records on its /timing channel from other threads."""
+        return None if self._pump is None else self._pump.writer
 
     # ---- control
     def request_stop(self) -> None:
@@ -374,7 +398,8 @@ class Target:
         if opt.log_path is not None:
             writer = RunLogWriter(opt.log_path, self.metadata(),
                                   overflow="drop" if opt.realtime else "block")
-        fields = dict.fromkeys(self.taps.names(), self.joint_names)
+        fields = {n: self.joint_names for n in self.taps.names()
+                  if self.taps[n].shape == (len(self.joint_names),)}
         self._pump = pump = LogPump(self.taps, writer, self.params,
                                     self.executive.config.base_period_s, fields)
         errors: list[str] = []
@@ -429,7 +454,7 @@ class Target:
 
     def _status(self) -> None:
         """The periodic status line (and a "progress" record in the log's /timing)."""
-        st = self._servo_state
+        ct = self.controller_task
         pump = self._pump
         tick = self.plant_task.last_tick
         log = ""
@@ -438,12 +463,12 @@ class Target:
                    f"lost, {pump.dropped} dropped)")
             pump.writer.write_timing({
                 "kind": "progress", "tick": tick, "plant_ticks_lost": self.plant_task.lost,
-                "max_abs_error_rad": _maxabs(st.error),
-                "max_abs_command_v": _maxabs(st.u), "log_samples": sum(pump.samples.values()),
+                "max_abs_error_rad": _maxabs(ct.error), "max_abs_command_v": _maxabs(ct.command),
+                "log_samples": sum(pump.samples.values()),
                 "log_lost": sum(pump.lost.values()), "log_dropped": pump.dropped})
         print(f"[target] t {tick * self.scenario.base_period_s:8.2f} s  tick {tick:>8}  "
               f"lost {self.plant_task.lost:>5}  |ref-meas| max "
-              f"{_maxabs(st.error):.2e} rad  |u| max {_maxabs(st.u):5.2f} V{log}",
+              f"{_maxabs(ct.error):.2e} rad  |u| max {_maxabs(ct.command):5.2f} V{log}",
               file=self.out, flush=True)
 
     def _result(self, run: RunResult, pump: LogPump, errors: list[str],
@@ -458,7 +483,7 @@ class Target:
             run=run, scenario=self.scenario, substeps=self.plant.substeps,
             plant_lost=self.plant_task.lost,
             lag=self._sensor_tick.lag_summary(), final_reference=ref,
-            final_measured_error=self._servo_state.error.copy(), final_joint_error=joint_err,
+            final_measured_error=self.controller_task.error.copy(), final_joint_error=joint_err,
             log_path=self.options.log_path, log_samples=sum(pump.samples.values()),
             log_lost=sum(pump.lost.values()), log_dropped=pump.dropped,
             param_changes=pump.param_changes, trace_path=self.options.trace_path,
