@@ -65,6 +65,10 @@ class LatencyRecorder:
         self._sum += ns
         self.count += 1
 
+    @property
+    def capacity(self) -> int:
+        return len(self._ring)
+
     def samples_ns(self) -> np.ndarray:
         """The kept samples (a copy), oldest first."""
         n, cap = self.count, len(self._ring)

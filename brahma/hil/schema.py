@@ -226,19 +226,23 @@ class _Reader:
     def __init__(self, buf: bytes, kind: Kind) -> None:
         self.buf, self.pos, self.kind = buf, 0, kind
 
-    def take(self, n: int, what: str) -> bytes:
-        end = self.pos + n
+    def _advance(self, n: int, what: str) -> int:
+        """Move past the next `n` bytes; their start."""
+        at, end = self.pos, self.pos + n
         if end > len(self.buf):
             raise MessageError(Reason.BAD_PAYLOAD,
                                f"{self.kind.name} payload of {len(self.buf)} bytes is too "
-                               f"short for {what} ({n} bytes at byte {self.pos})")
-        out = self.buf[self.pos:end]
+                               f"short for {what} ({n} bytes at byte {at})")
         self.pos = end
-        return out
+        return at
+
+    def take(self, n: int, what: str) -> bytes:
+        at = self._advance(n, what)
+        return self.buf[at:self.pos]
 
     def fmt(self, fmt: str, what: str) -> tuple[Any, ...]:
-        s = struct.Struct("<" + fmt)
-        return s.unpack(self.take(s.size, what))
+        fmt = "<" + fmt
+        return struct.unpack_from(fmt, self.buf, self._advance(struct.calcsize(fmt), what))
 
     def one(self, fmt: str, what: str) -> Any:
         return self.fmt(fmt, what)[0]
@@ -666,7 +670,7 @@ def decode(data: bytes | bytearray | memoryview, max_bytes: int = DEFAULT_MAX_BY
                            f"kind {kind} is not in schema v{SCHEMA_VERSION} (known: {known})")
     if reserved:
         raise MessageError(Reason.BAD_HEADER, f"reserved header field is {reserved}, expected 0")
-    r = _Reader(payload, Kind(kind))
+    r = _Reader(payload, body_cls.KIND)
     body = body_cls.unpack(r)
     r.end()
     return Message(body, node_id, seq, tick, stamp_ns, flags)

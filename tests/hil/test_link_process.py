@@ -44,10 +44,10 @@ def start_peer(rig, my_port, peer_port, *extra):
 
 def wait_ready(link, heartbeats):
     """Handshake: the peer says READY (it sees our subscribers), and we see its."""
-    while (m := heartbeats.wait(DEADLINE_S)) is not None:
-        if m.body.state == NodeState.READY:
-            break
-    assert m is not None, "the peer never reported READY"
+    deadline = time.monotonic() + DEADLINE_S
+    while (m := heartbeats.wait(DEADLINE_S)) is not None and m.body.state != NodeState.READY:
+        assert time.monotonic() < deadline, f"the peer stays {m.body.state.name}"
+    assert m is not None, "no heartbeat from the peer"
     for topic in ("dac", "command", "burst_in"):
         assert link.wait_for_subscribers(topic, DEADLINE_S), topic
     assert link.wait_for_node(PEER, DEADLINE_S)
