@@ -293,8 +293,8 @@ class Link:
         self._entities: list[Any] = []  # declared Zenoh subscribers and publishers
         # Zenoh runs each subscriber's Python callback in its own non-daemon Python thread,
         # which blocks the interpreter's exit while the session is open
-        # (eclipse-zenoh/zenoh-python#434). So a link nobody closed is closed when the object
-        # goes, or at exit before those threads are joined (threading's own pre-join hook).
+        # (eclipse-zenoh/zenoh-python#434). So a link nobody closed is closed at exit, before
+        # those threads are joined (threading's pre-join hook, as concurrent.futures uses).
         self._finalizer = weakref.finalize(self, _shutdown, self._session, self._entities)
         threading._register_atexit(self._finalizer)
         self._rtt: dict[int, LatencyRecorder] = {}
