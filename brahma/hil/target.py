@@ -54,7 +54,9 @@ from brahma.rt import (
     RtSettings,
     RunResult,
     RunStatus,
+    Tap,
     TapSet,
+    Task,
 )
 from brahma.rt.rtsetup import ThreadRestore, apply_thread, restore_thread
 
@@ -122,6 +124,9 @@ class ControllerTask:
         self.reference = np.zeros(node.m)
         self.last_tick = -1
         self._taps = [taps[n] for n in CONTROLLER_TAPS]
+        # True: 0 V out and the servo held in reset whatever output.enable says (the E-stop
+        # latch of `brahma.hil.target_external`, set before a step from the task's thread)
+        self.hold = False
 
     @property
     def error(self) -> np.ndarray:
@@ -144,7 +149,8 @@ class ControllerTask:
         self.reference[:] = ref
         self.sensor_tick.read_at(tick)
         counts = self.boards.read_counts()
-        codes = self.node.step(self.state, counts, ref, bool(snap["output.enable"]))
+        enabled = bool(snap["output.enable"]) and not self.hold
+        codes = self.node.step(self.state, counts, ref, enabled)
         self.boards.write_codes(codes)
         s = self.state
         for tap, value in zip(self._taps, (ref, s.theta, s.error, s.u, codes, counts),
@@ -286,12 +292,15 @@ class Target:
     def __init__(self, scenario: Scenario | None = None, options: TargetOptions | None = None,
                  *, hand: HandModel | None = None, params_file: ParamsFile | None = None,
                  out: TextIO | None = None, boards: SimBoardSet | None = None,
-                 controller: Callable[[Target], ControllerTask] | None = None) -> None:
+                 controller: Callable[[Target], ControllerTask] | None = None,
+                 task_wrapper: Callable[[Target, Task, int], Task] | None = None) -> None:
         """`boards` replaces the simulated board set (same interface, e.g. some channels on
         device nodes); `controller(target)` builds the controller-period task in place of the
         local `ControllerTask` (e.g. one that exchanges the board I/O with a controller node,
         `brahma.hil.remote_io`): it needs `step`, `reference`, `error`, `command`, `last_tick`
-        and writes the CONTROLLER_TAPS."""
+        and writes the CONTROLLER_TAPS. `task_wrapper(target, task, divisor)` stands in for
+        the controller and plant tasks in the executive (keeping their names), e.g. live timing
+        and the E-stop gate of `brahma.hil.target_external`."""
         self.scenario = sc = scenario or Scenario()
         self.options = opt = options or TargetOptions()
         self.out = out or sys.stderr
@@ -317,6 +326,7 @@ class Target:
         self.taps = TapSet()
         for name in (*PLANT_TAPS, *CONTROLLER_TAPS):
             self.taps.add(name, (m,), capacity=opt.tap_capacity)
+        self._tap_info = {n: {"unit": TAP_UNITS[n], "doc": TAP_DOC[n]} for n in self.taps.names()}
         self._sensor_tick: Mailbox[int] = Mailbox("sensor tick", initial=0, initial_tick=0)
         self._plant_state = self.plant.create_state()
         self._servo_state = self.servo.create_state()
@@ -330,8 +340,10 @@ class Target:
         self.plant_task = PlantTask(self.plant, self._plant_state, self.boards, self.taps,
                                     self._sensor_tick)
         self.executive = Executive(config, params=self.params)
-        self.executive.add_task(self.controller_task, divisor=sc.controller_divisor)
-        self.executive.add_task(self.plant_task)
+        wrap = task_wrapper or (lambda target, task, divisor: task)
+        self.executive.add_task(wrap(self, self.controller_task, sc.controller_divisor),
+                                divisor=sc.controller_divisor)
+        self.executive.add_task(wrap(self, self.plant_task, 1))
         self.executive.add_boundary_hook(self.schedule)
         self._pump: LogPump | None = None
         if not opt.realtime:  # as fast as possible: the executive drains the taps itself
@@ -346,6 +358,12 @@ class Target:
         """The run log's writer while `run` is running (None before, or without a log): for
         event records on its /timing channel from other threads."""
         return None if self._pump is None else self._pump.writer
+
+    def add_tap(self, name: str, shape: tuple[int, ...], unit: str, doc: str) -> Tap:
+        """Another part's tap (before `run`): logged and described like the target's own."""
+        tap = self.taps.add(name, shape, capacity=self.options.tap_capacity)
+        self._tap_info[name] = {"unit": unit, "doc": doc}
+        return tap
 
     # ---- control
     def request_stop(self) -> None:
@@ -365,7 +383,7 @@ class Target:
                            "eigenvalues": [str(v) for v in self.design.eigenvalues.real],
                            "cond_V": self.design.cond_V, "Ts_s": sc.controller_period_s},
             "boards": self.boards.slots(), "channels": self.boards.channel_map(),
-            "taps": {n: {"unit": TAP_UNITS[n], "doc": TAP_DOC[n]} for n in self.taps.names()},
+            "taps": dict(self._tap_info),
             "schedule_ticks": self.schedule.ticks,
         }
 
