@@ -4,6 +4,7 @@ boards between them (spec §5.3-5.4, §6; `brahma.hil.target`)."""
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import threading
@@ -13,7 +14,9 @@ from typing import Any
 from brahma.errors import ConfigError, UsageError
 from brahma.hil.scenario import INTEGRATORS, REFERENCE_KINDS, Scenario
 from brahma.hil.target import Target, TargetOptions
+from brahma.hil.target_external import TargetControl, run_external
 from brahma.hil.target_params import load_params_file, param_specs
+from brahma.host.client import TOKEN_ENV
 from brahma.model.params import load_hand
 from brahma.model.plant import ARMATURES, COUPLINGS, resolve_fingers
 from brahma.rt import OverrunPolicy, RtSettings
@@ -32,7 +35,12 @@ real-time settings that took effect. Exit code 0: completed or stopped; 1: fault
 
 --params FILE (TOML, or JSON): initial parameter values and timed changes; see
 `brahma.hil.target_params` (K, reference.kind, reference.amplitude, reference.t0,
-reference.period, reference.duty, reference.omega, output.enable)."""
+reference.period, reference.duty, reference.omega, output.enable).
+
+--ext tcp/127.0.0.1:PORT serves External Mode while it runs (`brahma ext`, `brahma dashboard`;
+`brahma.hil.target_external`): parameters, signals, live timing, E-stop (outputs latched at 0 V
+until reset), reset (re-arm, outputs held at 0 V), start (outputs live again), stop (ends the
+run). It prints one JSON line {"ready": true, ...} on stdout when the server listens."""
 
 
 def _positive(text: str) -> float:
@@ -118,6 +126,13 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="SCHED_FIFO priority of the fastest task (default 80)")
     p.add_argument("--status-every", type=_non_negative, default=2.0, metavar="S",
                    help="seconds between status lines on stderr (0: none; default 2)")
+    p.add_argument("--ext", default=None, metavar="tcp/127.0.0.1:PORT",
+                   help="serve External Mode at this endpoint (loopback unless --allow-remote)")
+    p.add_argument("--token", default=None,
+                   help=f"token for External Mode writes and commands (default: env {TOKEN_ENV}; "
+                        "neither: a generated one, printed)")
+    p.add_argument("--allow-remote", action="store_true",
+                   help="let --ext listen on a non-loopback address (the token crosses in clear)")
     p.set_defaults(func=run)
 
 
@@ -128,6 +143,8 @@ def _check(args: argparse.Namespace) -> None:
     if args.afap and args.mode != "synchronous":
         raise UsageError("--afap runs in synchronous mode only (separate task threads without "
                          "a clock have no defined order); drop --mode multitask")
+    if (args.token is not None or args.allow_remote) and args.ext is None:
+        raise UsageError("--token and --allow-remote go with --ext")
     if args.no_rt and args.fifo_priority != 80:
         raise UsageError("--fifo-priority and --no-rt contradict each other")
     try:
@@ -140,8 +157,8 @@ def _check(args: argparse.Namespace) -> None:
             raise UsageError(f"--{opt}: directory {path.parent} does not exist")
 
 
-def build_target(args: argparse.Namespace) -> Target:
-    """The Target of the parsed options."""
+def build_target(args: argparse.Namespace, task_wrapper: Any = None) -> Target:
+    """The Target of the parsed options (`task_wrapper`: see `Target`)."""
     hand = load_hand(args.hand)
     scenario = Scenario(fingers=args.fingers, coupling=args.coupling, armature=args.armature,
                         eigenvalues=args.eigs, reference=args.reference,
@@ -155,7 +172,8 @@ def build_target(args: argparse.Namespace) -> Target:
     if args.params is not None:
         m = sum(len(hand.fingers[f].joints) for f in resolve_fingers(args.fingers))
         params_file = load_params_file(args.params, param_specs(m))
-    return Target(scenario, options, hand=hand, params_file=params_file, out=sys.stderr)
+    return Target(scenario, options, hand=hand, params_file=params_file, out=sys.stderr,
+                  task_wrapper=task_wrapper)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -173,7 +191,8 @@ def run(args: argparse.Namespace) -> int:
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        target = holder["target"] = build_target(args)
+        control = TargetControl() if args.ext else None
+        target = holder["target"] = build_target(args, control and control.wrap)
         if stop.is_set():
             target.request_stop()
         sc = target.scenario
@@ -185,7 +204,12 @@ def run(args: argparse.Namespace) -> int:
               f"x{target.plant.substeps}; "
               f"{span}",
               file=sys.stderr, flush=True)
-        result = target.run(duration_s=args.duration)
+        if control is None:
+            result = target.run(duration_s=args.duration)
+        else:
+            result = run_external(target, control, args.ext,
+                                  args.token or os.environ.get(TOKEN_ENV) or None,
+                                  duration_s=args.duration, allow_remote=args.allow_remote)
     finally:
         for s, h in previous.items():
             signal.signal(s, h)
