@@ -1,0 +1,48 @@
+"""Shared by the reliability tests: `record` (a case's measured result for docs/reliability.md,
+written by bench/reliability_table.py) and `repeats` (how often the long cases run).
+
+Environment (set by bench/reliability_table.py; unset in CI):
+    BRAHMA_RELIABILITY_RECORD  a JSON-lines file: each `record(...)` call appends one row, and
+                               each test's outcome is appended as {"outcome": ...}
+    BRAHMA_RELIABILITY_FULL    "1": the bench variant (e.g. 100 kills instead of 5)
+"""
+
+import json
+import os
+
+import pytest
+
+RECORD_ENV = "BRAHMA_RELIABILITY_RECORD"
+FULL_ENV = "BRAHMA_RELIABILITY_FULL"
+
+
+def _append(row):
+    path = os.environ.get(RECORD_ENV)
+    if path:
+        with open(path, "a") as f:
+            f.write(json.dumps(row, default=str) + "\n")
+
+
+@pytest.fixture
+def record(request):
+    """record(group, case, expected, detection, data_lost, state, n=1, **extra): one row of the
+    reliability table, tagged with the test that measured it."""
+
+    def write(group, case, *, expected, detection, data_lost, state, n=1, **extra):
+        _append({"test": request.node.nodeid, "group": group, "case": case,
+                 "expected": expected, "detection": detection, "data_lost": data_lost,
+                 "state": state, "n": n, **extra})
+
+    return write
+
+
+@pytest.fixture
+def repeats():
+    """repeats(ci, full): `full` when the bench asks for the long variant, else `ci`."""
+    return lambda ci, full: full if os.environ.get(FULL_ENV) == "1" else ci
+
+
+def pytest_runtest_logreport(report):
+    if report.when == "call" or (report.when == "setup" and report.outcome != "passed"):
+        outcome = "xfail" if hasattr(report, "wasxfail") else report.outcome
+        _append({"test": report.nodeid, "outcome": outcome})

@@ -1,0 +1,88 @@
+"""Test harness: a `brahma device` node in its own process, and this process as the target side
+(a link, optionally a FaultyLink, and the device boards), as a target would drive it."""
+
+import json
+import subprocess
+import sys
+import tempfile
+import time
+
+from brahma.hil.faults import FaultyLink
+from brahma.hil.link import Link, free_local_port
+from brahma.hil.schema import Command, CommandCode
+from brahma.io.device_board import COMMAND_TOPIC, DeviceDac, DeviceQuadrature
+
+DEADLINE_S = 20.0
+DEVICE_NODE = 11
+
+
+class DeviceProcess:
+    """A `brahma device --channel 0` process connected to this side's link on `rig`.
+    `faults`: a spec for this side's publishers (the DAC frames and commands it sends)."""
+
+    def __init__(self, rig, *args, mode="free", faults=None, stale_after=20,
+                 watchdog_s=0.1):
+        port = free_local_port()
+        listen = [f"tcp/127.0.0.1:{port}"]
+        self.link = (Link.open(1, rig=rig, listen=listen) if faults is None
+                     else FaultyLink.open(1, faults=faults, rig=rig, listen=listen))
+        self.stderr = tempfile.TemporaryFile(mode="w+")
+        self.summary = None
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "brahma.host.cli", "device", "--node-id", str(DEVICE_NODE),
+             "--connect", listen[0], "--rig", rig, "--channel", "0", "--mode", mode,
+             "--watchdog-s", str(watchdog_s), "--idle-timeout-s", "60", *args],
+            stdout=subprocess.PIPE, stderr=self.stderr, text=True)
+        self.dac = DeviceDac(self.link)
+        self.quad = DeviceQuadrature(self.link, self.dac)
+        self.dac.configure()
+        self.quad.configure({"mode": mode, "activate_timeout_s": DEADLINE_S,
+                             "stale_after": stale_after})
+
+    def activate(self):
+        self.dac.activate()
+        self.quad.activate()
+        return self
+
+    def drive(self, volts, seconds, period_s=2e-3, read=True):
+        """Write `volts` every period for `seconds` (and read the counter), as a target loop."""
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.dac.write(volts, 0)
+            if read:
+                self.quad.read_counts(0)
+            time.sleep(period_s)
+
+    def stop(self):
+        """STOP; the node's JSON summary (None if it was killed or did not answer).
+        Idempotent: a second call returns the first one's answer."""
+        if self.link.closed:
+            return self.summary
+        out = None
+        if self.proc.poll() is None:
+            self.link.publish(COMMAND_TOPIC, Command(CommandCode.STOP), tick=0)
+            try:
+                out, _ = self.proc.communicate(timeout=DEADLINE_S)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.communicate()
+        else:
+            self.proc.communicate()
+        for board in (self.quad, self.dac):
+            board.release()
+        self.link.close()
+        self.stderr.close()
+        lines = (out or "").strip().splitlines()
+        self.summary = json.loads(lines[-1]) if lines else None
+        return self.summary
+
+
+
+def wait_for(condition, timeout_s=DEADLINE_S, period_s=0.005):
+    """Poll until `condition()` holds; False after the timeout."""
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(period_s)
+    return True
