@@ -11,6 +11,7 @@ import json
 import os
 
 import pytest
+from reliability_rig import EXT_TOKEN
 
 RECORD_ENV = "BRAHMA_RELIABILITY_RECORD"
 FULL_ENV = "BRAHMA_RELIABILITY_FULL"
@@ -46,3 +47,32 @@ def pytest_runtest_logreport(report):
     if report.when == "call" or (report.when == "setup" and report.outcome != "passed"):
         outcome = "xfail" if hasattr(report, "wasxfail") else report.outcome
         _append({"test": report.nodeid, "outcome": outcome})
+
+
+
+@pytest.fixture(scope="session")
+def ext_target():
+    """`brahma target --ext` (fingers III, no RT settings) in its own process for this session;
+    its stderr is kept (`.stderr()`), for the logged rejections."""
+    from brahma.hil.target_external import TargetProcess
+
+    with TargetProcess(EXT_TOKEN, "--no-rt", "--duration", "600", "--fingers", "III",
+                       "--status-every", "0") as proc:
+        yield proc
+
+
+@pytest.fixture(scope="session")
+def ext_client(ext_target):
+    """An admin client (with the token) of `ext_target`, once the run is past tick 700 (after
+    the Eq. 4.17 step at 0.5 s)."""
+    import time
+
+    from brahma.host.client import ExternalModeClient
+
+    c = ExternalModeClient.connect(ext_target.endpoint, token=EXT_TOKEN, timeout_s=10.0)
+    deadline = time.monotonic() + 30.0
+    while c.status().tick < 700:
+        assert time.monotonic() < deadline, "the target does not tick"
+        time.sleep(0.05)
+    yield c
+    c.close()

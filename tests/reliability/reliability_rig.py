@@ -14,6 +14,7 @@ from brahma.io.device_board import COMMAND_TOPIC, DeviceDac, DeviceQuadrature
 
 DEADLINE_S = 20.0
 DEVICE_NODE = 11
+EXT_TOKEN = "reliability-ext-token"  # the session's `brahma target --ext` (conftest)
 
 
 class DeviceProcess:
