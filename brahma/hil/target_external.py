@@ -44,10 +44,10 @@ from typing import TextIO
 
 from brahma.errors import ConfigError
 from brahma.hil.demo_target import ReadyProcess
-from brahma.hil.external import ExternalModeServer, RunControlError
+from brahma.hil.external import ExternalModeServer, RunControlError, check_loopback
 from brahma.hil.external_protocol import RunReport
 from brahma.hil.external_timing import TimedTask
-from brahma.hil.link import free_local_port
+from brahma.hil.link import LinkConfig, free_local_port
 from brahma.hil.schema import NodeState
 from brahma.hil.target import CONTROLLER_TAPS, PLANT_TAPS, Target, TargetResult
 from brahma.logs import LogError
@@ -230,6 +230,14 @@ class TargetControl:
                                      "outputs": self.output.name.lower()})
             except LogError:  # the log closed meanwhile: the run has ended
                 pass
+
+
+def check_endpoint(endpoint: str, allow_remote: bool = False) -> None:
+    """ConfigError unless `endpoint` is a link endpoint ('tcp/<host>:<port>') on loopback
+    (any host with `allow_remote`)."""
+    LinkConfig(node_id=0, listen=(endpoint,))
+    if not allow_remote:
+        check_loopback([endpoint], "listen")
 
 
 def serve_external(target: Target, control: TargetControl, endpoints: str | Sequence[str],

@@ -6,14 +6,17 @@ run log holding the changes and the E-stop record. Plus the run control in proce
 
 from __future__ import annotations
 
+import sys
 import time
 
 import numpy as np
 import pytest
 
 from brahma.errors import ConfigError
+from brahma.hil.demo_target import ReadyProcess
 from brahma.hil.external import RunControlError
 from brahma.hil.external_protocol import ReplyStatus
+from brahma.hil.link import free_local_port
 from brahma.hil.scenario import EQ_4_17_STEPS, REFERENCE_KINDS, Scenario
 from brahma.hil.schema import NodeState
 from brahma.hil.target import CONTROLLER_TAPS, PLANT_TAPS, Target, TargetOptions
@@ -262,3 +265,30 @@ def test_run_control_in_process():
     assert control.stop() == 199
     with pytest.raises(ConfigError, match="serves one Target"):
         Target(Scenario(fingers="III"), TargetOptions(realtime=False), task_wrapper=control.wrap)
+
+
+def test_a_generated_token_is_printed_and_works(monkeypatch):
+    monkeypatch.delenv("BRAHMA_TOKEN", raising=False)
+    endpoint = f"tcp/127.0.0.1:{free_local_port()}"
+    with ReadyProcess([sys.executable, "-m", "brahma.host.cli", "target", "--ext", endpoint,
+                       "--no-rt", "--duration", "4", "--fingers", "III",
+                       "--status-every", "0"]) as proc:
+        token = proc.ready["token"]
+        assert proc.ready["ext"] == endpoint and len(token) >= 20
+        with ExternalModeClient.connect(endpoint, token=token) as c:
+            assert c.set("reference.omega", 2.0).status == ReplyStatus.OK
+        with ExternalModeClient.connect(endpoint, token="") as c, \
+                pytest.raises(RejectedError, match="unauthorized"):
+            c.set("reference.omega", 3.0)
+        assert proc.proc.wait(20.0) == 0
+        assert f"generated token {token}" in proc.stderr()
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--token", "x"], "--token and --allow-remote go with --ext"),
+    (["--ext", "tcp/192.0.2.1:7450"], "is not on loopback"),
+    (["--ext", "udp:7450"], "listen endpoint 'udp:7450': expected 'tcp/<host>:<port>'"),
+])
+def test_bad_external_mode_options_are_refused(args, message, capsys):
+    assert main(["target", "--no-rt", "--duration", "1", "--fingers", "III", *args]) == 2
+    assert message in capsys.readouterr().err

@@ -14,7 +14,7 @@ from typing import Any
 from brahma.errors import ConfigError, UsageError
 from brahma.hil.scenario import INTEGRATORS, REFERENCE_KINDS, Scenario
 from brahma.hil.target import Target, TargetOptions
-from brahma.hil.target_external import TargetControl, run_external
+from brahma.hil.target_external import TargetControl, check_endpoint, run_external
 from brahma.hil.target_params import load_params_file, param_specs
 from brahma.host.client import TOKEN_ENV
 from brahma.model.params import load_hand
@@ -145,6 +145,8 @@ def _check(args: argparse.Namespace) -> None:
                          "a clock have no defined order); drop --mode multitask")
     if (args.token is not None or args.allow_remote) and args.ext is None:
         raise UsageError("--token and --allow-remote go with --ext")
+    if args.ext is not None:
+        check_endpoint(args.ext, args.allow_remote)
     if args.no_rt and args.fifo_priority != 80:
         raise UsageError("--fifo-priority and --no-rt contradict each other")
     try:
