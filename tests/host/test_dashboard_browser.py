@@ -2,44 +2,22 @@
 in their own process. The scopes update, a gain typed in the page reaches the target and shows
 in the streamed signals from its tick on, and the E-stop button drives the voltage to 0 V."""
 
-import os
-import sys
-
 import numpy as np
 import pytest
+from browser_tools import blue_pixels, chromium_page, dashboard, reply, requires_chromium, wait_js
 
 from brahma.control.linear_model import save_linear_model
-from brahma.hil.demo_target import U_MAX, ReadyProcess, motor_model
-from brahma.hil.link import free_local_port
+from brahma.hil.demo_target import U_MAX, motor_model
 
-CHROMIUM = "/usr/bin/chromium"
-pytestmark = pytest.mark.skipif(not os.path.exists(CHROMIUM),
-                                reason=f"{CHROMIUM} is missing (scripts/browser.sh installs it)")
+pytestmark = requires_chromium
 
 
 @pytest.fixture
 def page(fresh, target, tmp_path):
-    from playwright.sync_api import sync_playwright
-
     save_linear_model(tmp_path / "motor.npz", motor_model())
-    port = free_local_port()
-    with ReadyProcess([sys.executable, "-m", "brahma.host.cli", "dashboard", "--connect",
-                       target.endpoint, "--token", target.token, "--port", str(port),
-                       "--model", str(tmp_path / "motor.npz")]) as dash, sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=[
-            "--no-sandbox", "--headless", "--disable-gpu", "--disable-background-networking"])
-        pg = browser.new_page(viewport={"width": 1500, "height": 950})
-        errors = []
-        pg.on("pageerror", lambda e: errors.append(str(e)))
-        pg.goto(f"{dash.ready['url']}?token={target.token}")
+    with dashboard(target.endpoint, target.token, "--model", str(tmp_path / "motor.npz")) as dash, \
+            chromium_page(f"{dash.ready['url']}?token={target.token}") as pg:
         yield pg
-        browser.close()
-        assert errors == []
-
-
-def wait_js(page, expr, timeout_s=15.0):
-    page.wait_for_function(expr, timeout=timeout_s * 1000)
-    return page.evaluate(expr)
 
 
 def samples_since(page, tick):
@@ -52,17 +30,6 @@ def samples_since(page, tick):
             out[0].push(k); out[1].push(at.get(k)); out[2].push(u.v[i]); } });
         return out; }""", tick)
     return np.array(k), np.array(e), np.array(u)
-
-
-def blue_pixels(page):
-    """Pixels of the first scope drawn in the first line colour (#2563eb)."""
-    return page.evaluate("""() => {
-        const c = document.querySelector('.scope canvas');
-        const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
-        let n = 0;
-        for (let i = 0; i < d.length; i += 4)
-            if (d[i + 3] > 200 && d[i] < 90 && d[i + 1] < 140 && d[i + 2] > 200) n++;
-        return n; }""")
 
 
 def test_the_page_plots_tunes_and_stops_the_target(page, fresh, tmp_path):
@@ -78,9 +45,8 @@ def test_the_page_plots_tunes_and_stops_the_target(page, fresh, tmp_path):
     assert kp.input_value() == "0.85"
     kp.fill("2.5")
     kp.press("Enter")
-    reply = wait_js(page, "(r => r && r.ok && r.text.startsWith('kp') && r)"
-                          "(window.dashboard.lastReply)")
-    tick = reply["tick"]
+    ack = reply(page, "kp")
+    tick = ack["tick"]
     assert fresh.get("kp") == 2.5
     wait_js(page, f"window.dashboard.series.voltage.k.at(-1) > {tick + 200}")
     k, e, u = samples_since(page, tick)
@@ -94,9 +60,8 @@ def test_the_page_plots_tunes_and_stops_the_target(page, fresh, tmp_path):
     page.screenshot(path=str(tmp_path / "dashboard.png"))
 
     page.click("#estop")
-    reply = wait_js(page, "(r => r && r.ok && r.text.startsWith('estop') && r)"
-                          "(window.dashboard.lastReply)")
-    wait_js(page, f"window.dashboard.series.voltage.k.at(-1) > {reply['tick'] + 100}")
-    k, _, u = samples_since(page, reply["tick"] + 1)
+    ack = reply(page, "estop")
+    wait_js(page, f"window.dashboard.series.voltage.k.at(-1) > {ack['tick'] + 100}")
+    k, _, u = samples_since(page, ack["tick"] + 1)
     assert len(k) >= 3 and np.all(u == 0.0)
     wait_js(page, "document.querySelector('#runstate').textContent === 'estop'")
