@@ -1,0 +1,33 @@
+"""Helpers shared by the HIL chapter's parts: progress lines and the timing table as JSON."""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import Any
+
+from brahma.rt import RunResult
+
+
+def progress(msg: str) -> None:
+    print(f"hil: {time.strftime('%H:%M:%S')} {msg}", file=sys.stderr, flush=True)
+
+
+def timing(result: RunResult) -> dict[str, Any]:
+    """Per task (and the synchronous tick): runs, overruns, skipped, exec and latency (us)."""
+    out: dict[str, Any] = {"mode": result.mode, "realtime": result.realtime,
+                           "wall_s": result.wall_s, "cpu_share": result.cpu_share,
+                           "rt": result.rt.lines()}
+    for r in result.reports():
+        row: dict[str, Any] = {"activations": r.activations, "overruns": r.overruns,
+                               "skipped": r.skipped,
+                               "max_consecutive_overruns": r.max_consecutive_overruns}
+        if r.exec is not None:
+            row |= {"exec_mean_us": r.exec.mean_s * 1e6, "exec_p99_us": r.exec.p99_s * 1e6,
+                    "exec_max_us": r.exec.max_s * 1e6}
+        if r.latency is not None:
+            row |= {"latency_p50_us": r.latency.p50_s * 1e6,
+                    "latency_p99_us": r.latency.p99_s * 1e6,
+                    "latency_max_us": r.latency.max_s * 1e6}
+        out[r.name] = row
+    return out

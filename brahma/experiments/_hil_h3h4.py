@@ -1,0 +1,235 @@
+"""H3 (classical HIL of one finger, Fig. 5.21-5.23) and H4 (hybrid: theta5's actuator on a device
+node, Fig. 5.24-5.27): the runs, the phase lags by cross-correlation, and the measurements of
+where the lag comes from (`_hil_finger` describes the two schedulings).
+
+Every lag is of a run's response behind the classical HIL's in the synchronous scheduling (the
+deterministic baseline), per joint, on the plant's 1 kHz grid.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from brahma.experiments import _hil_plots as plots
+from brahma.experiments._hil_common import progress, timing
+from brahma.experiments._hil_device import DeviceSpec
+from brahma.experiments._hil_finger import (
+    BASE_HZ,
+    DIVISOR,
+    FingerRun,
+    FingerSetup,
+    H,
+    RunSpec,
+    finger_setup,
+    run_finger,
+)
+from brahma.experiments._hil_signals import JOINTS, test_signals
+from brahma.experiments.output import ExperimentOutput
+from brahma.hil.phase_lag import cross_correlation_lag, rms
+from brahma.model.params import HandModel
+
+MAX_LAG_S = 0.05
+BASELINE = "classical, synchronous"
+SEPARATE = "hybrid, separate tasks"
+SYNCHRONOUS = "hybrid, synchronous"
+
+
+@dataclass(frozen=True)
+class FingerConfig:
+    window_s: float = 4.0
+    signal_scale: float = 1.0
+    device_seed: int = 0
+    extra_runs: bool = True  # the decomposition runs (nominal unit, one thread, real time)
+
+
+def run_specs(cfg: FingerConfig) -> list[RunSpec]:
+    """The runs: the two H3 baselines, the two H4 schedulings, then the decomposition."""
+    def dev(mode: str, unit: str = "bench-1") -> DeviceSpec:
+        return DeviceSpec(mode=mode, period_s=H, unit=unit, seed=cfg.device_seed)
+
+    specs = [RunSpec(BASELINE, "synchronous", False),
+             RunSpec("classical, separate tasks", "multitask", True),
+             RunSpec(SYNCHRONOUS, "synchronous", False, dev("lockstep")),
+             RunSpec(SEPARATE, "multitask", True, dev("free"))]
+    if cfg.extra_runs:
+        specs += [RunSpec("hybrid, synchronous, real time", "synchronous", True,
+                          dev("lockstep")),
+                  RunSpec("hybrid, encoder read in the control task, one thread",
+                          "synchronous", True, dev("free")),
+                  RunSpec("hybrid (nominal unit), synchronous", "synchronous", False,
+                          dev("lockstep", "nominal")),
+                  RunSpec("hybrid (nominal unit), separate tasks", "multitask", True,
+                          dev("free", "nominal"))]
+    return specs
+
+
+def slug(label: str) -> str:
+    return "".join(c if c.isalnum() else "_" for c in label).strip("_").replace("__", "_")
+
+
+def device_clock(run: FingerRun) -> tuple[int, int] | None:
+    """(origin, period) in ns of the free device's own clock: its sample of tick k is its state
+    at origin + k*period; the origin is the least delayed (send stamp - k*period)."""
+    if run.device_samples is None or run.device_samples[0].size < 2:
+        return None
+    stamps, ticks, _ = run.device_samples
+    assert run.spec.device is not None
+    period = round(run.spec.device.period_s * 1e9)
+    return int(np.min(stamps - ticks * period)), period
+
+
+def device_motion(run: FingerRun, n: int) -> np.ndarray | None:
+    """The free device's motor angle (rad) at the plant's nominal tick times, interpolated in
+    every sample it sent, placed at its own tick times (`device_clock`)."""
+    clock = device_clock(run)
+    if clock is None:
+        return None
+    origin, period = clock
+    _, ticks, counts = run.device_samples
+    order = np.argsort(ticks)
+    rad = 2 * np.pi / 2000.0 * (counts[order] - counts[order][0])  # at rest before the run
+    return np.interp(run.origin_ns + np.arange(n) * round(H * 1e9),
+                     origin + ticks[order] * period, rad)
+
+
+def lag_ms(a: np.ndarray, b: np.ndarray, dt: float = H) -> float:
+    return cross_correlation_lag(a, b, dt, max_lag_s=MAX_LAG_S).lag_ms
+
+
+def analyse(run: FingerRun, base: FingerRun, j5: int) -> dict[str, Any]:
+    """Lags and RMS differences per joint behind the baseline, and the lag sources."""
+    tb, tr = base.trace, run.trace
+    m = tb.q.shape[1]
+    out: dict[str, Any] = {
+        "executive": run.spec.executive, "realtime": run.spec.realtime,
+        "device": None if run.spec.device is None else
+        {"mode": run.spec.device.mode, "unit": run.spec.device.unit},
+        "lag_ms": {JOINTS[j]: lag_ms(tb.q[:, j], tr.q[:, j]) for j in range(m)},
+        "rms_difference_rad": {JOINTS[j]: rms(tr.q[:, j] - tb.q[:, j]) for j in range(m)},
+        "max_abs_voltage_V": float(np.nanmax(np.abs(tr.u))),
+        "counts_read_lag_ticks": run.counts_lag.histogram if run.counts_lag else {},
+        "timing": timing(run.run)}
+    if run.spec.device is None:
+        return out
+    lag = run.device_lag
+    assert lag is not None
+    held = lag_ms(tb.theta_m[:, j5], tr.theta_m[:, j5])
+    out |= {"theta5_lag_ms": out["lag_ms"]["theta5"], "held_motor_angle_lag_ms": held,
+            "device_sample_read_lag_ticks": lag.histogram,
+            "device_sample_read_lag_mean_ticks": lag.mean_ticks,
+            "predicted_read_lag_ms": lag.mean_ticks * H * 1e3, "lockstep_mismatches":
+                run.mismatches}
+    s = run.device_summary or {}
+    out["device_node"] = {k: s.get(k) for k in ("ticks", "frames", "replies", "watchdog_trips")}
+    out["device_node"]["loop"] = s.get("loop")
+    if run.spec.lockstep:
+        rt = run.round_trip_s
+        # in lockstep the sample held at tick k is the device's state at k: by construction
+        out |= {"device_motion_lag_ms": held, "used_sample_delay_ms": out["predicted_read_lag_ms"],
+                "used_sample_delay_plus_device_motion_lag_ms": held,
+                "predicted_read_lag_plus_age_ms": out["predicted_read_lag_ms"],
+                "round_trip_ms": {"p50": float(np.percentile(rt, 50) * 1e3),
+                                  "p99": float(np.percentile(rt, 99) * 1e3)}}
+        return out
+    n = tr.t.size
+    age = tr.device_age_s[np.isfinite(tr.device_age_s)]
+    k = np.arange(tr.read_ns.size)
+    ok = tr.read_ns > 0
+    latency = (tr.read_ns[ok] - (run.origin_ns + k[ok] * DIVISOR * round(H * 1e9))) * 1e-9
+    motion = device_motion(run, n)
+    motion_lag = None if motion is None else lag_ms(tb.theta_m[:, j5], motion)
+    clock = device_clock(run)
+    used = tr.device_own_tick >= 0
+    delay_ms = None if clock is None else float(np.mean(
+        run.origin_ns + np.arange(n)[used] * round(H * 1e9)
+        - (clock[0] + tr.device_own_tick[used] * clock[1])) * 1e-6)
+    dac = ((s.get("link") or {}).get("received") or {}).get("dac") or {}
+    one_way = (((dac.get("streams") or {}).get("1") or {}).get("latency") or {}).get("mean_s")
+    out |= {
+        "device_motion_lag_ms": motion_lag,
+        "sample_age_at_read_ms": {"mean": float(np.mean(age) * 1e3),
+                                  "p50": float(np.percentile(age, 50) * 1e3),
+                                  "p99": float(np.percentile(age, 99) * 1e3)},
+        "controller_read_latency_ms": float(np.mean(latency) * 1e3),
+        "used_sample_delay_ms": delay_ms,
+        "used_sample_delay_plus_device_motion_lag_ms":
+            None if delay_ms is None or motion_lag is None else delay_ms + motion_lag,
+        "predicted_read_lag_plus_age_ms": out["predicted_read_lag_ms"] + float(np.mean(age))
+        * 1e3,
+        "dac_one_way_ms": None if one_way is None else one_way * 1e3,
+        "dac_hold_in_device_ms": 0.5 * run.spec.device.period_s * 1e3}
+    return out
+
+
+def h3_h4(out: ExperimentOutput, hand: HandModel, cfg: FingerConfig) -> dict[str, Any]:
+    setup: FingerSetup = finger_setup(hand, test_signals(cfg.signal_scale))
+    j5 = setup.physical_index
+    t = np.arange(round(cfg.window_s * BASE_HZ)) * H
+    ref = setup.signals.sampled(t)
+    runs: dict[str, FingerRun] = {}
+    for spec in run_specs(cfg):
+        progress(f"H3/H4 {spec.label}: {spec.executive} executive, "
+                 f"{'real time' if spec.realtime else 'as fast as possible'}"
+                 + ("" if spec.device is None else f", device {spec.device.mode} "
+                    f"({spec.device.unit})"))
+        runs[spec.label] = run = run_finger(setup, spec, cfg.window_s)
+        tr = run.trace
+        cols: dict[str, np.ndarray] = {"t_s": tr.t}
+        for j, name in enumerate(JOINTS):
+            cols[f"ref_{name}_rad"] = ref[:, j]
+        for j, name in enumerate(JOINTS):
+            cols[f"q_{name}_rad"] = tr.q[:, j]
+        for j, name in enumerate(JOINTS):
+            cols[f"motor_{name}_rad"] = tr.theta_m[:, j]
+        cols["device_sample_tick"] = tr.device_tick
+        out.csv(f"h34_{slug(spec.label)}", cols)
+        out.csv(f"h34_{slug(spec.label)}_controller",
+                {"t_s": tr.tc, **{f"u_{n}_V": tr.u[:, j] for j, n in enumerate(JOINTS)},
+                 **{f"measured_{n}_rad": tr.measured[:, j] for j, n in enumerate(JOINTS)}})
+    base = runs[BASELINE]
+    results = {label: analyse(run, base, j5) for label, run in runs.items()}
+    _figures(out, setup, runs, results, t, ref, cfg)
+    return {"finger": "IV", "physical_joint": "IV_theta5", "window_s": cfg.window_s,
+            "eigenvalues": "nominal {-40, -50, -60} x 4", "coupling": "flexible",
+            "gain_cond_V": setup.design.cond_V, "runs": results,
+            "signals": {JOINTS[j]: [{"amplitude_rad": mv.amplitude, "start_s": mv.start,
+                                     "rise_s": mv.rise, "hold_s": mv.hold} for mv in ms]
+                        for j, ms in enumerate(setup.signals.moves)}}
+
+
+def _figures(out: ExperimentOutput, setup: FingerSetup, runs: dict[str, FingerRun],
+             results: dict[str, Any], t: np.ndarray, ref: np.ndarray,
+             cfg: FingerConfig) -> None:
+    j5 = setup.physical_index
+    eta = setup.encoder.gear_ratio
+    out.figure(plots.signals_figure(t, ref), "fig_5_22_test_signals",
+               "Test signals θ3…θ6 of finger IV (Fig. 5.22; the project's choice: staggered "
+               "minimum-jerk moves, then a grasp)")
+    out.figure(plots.joints_figure(runs[BASELINE], ref, "H3 classical HIL, one finger "
+                                   "(flexible coupling), synchronous scheduling"),
+               "fig_5_23_h3", "H3 (Fig. 5.23): joint responses θ3…θ6 (references dotted)")
+    out.figure(plots.joints_figure(runs[SEPARATE], ref, "H4 hybrid HIL, θ5 actuator on the "
+                                   "device node, separate tasks"),
+               "fig_5_25_h4", "H4 (Fig. 5.25): joint responses with the θ5 actuator on the "
+               "device node (separate tasks, as the thesis)")
+    hybrid = [runs[SEPARATE], runs[SYNCHRONOUS]]
+    out.figure(plots.theta5_figure(hybrid, ref, j5, eta), "fig_5_26_h4_theta5",
+               "H4 (Fig. 5.26): input, motor output-shaft angle θm/η (the device's sample "
+               "the simulation holds) and joint θ5")
+    lags = {label: list(r["lag_ms"].values()) for label, r in results.items()}
+    half = 0.012 * cfg.signal_scale  # s each side of the middle of a rise
+    zooms = [(ms[0].start + ms[0].rise / 2 - half, ms[0].start + ms[0].rise / 2 + half)
+             for ms in setup.signals.moves]
+    out.figure(plots.compare_figure(runs[BASELINE], hybrid, lags, zooms), "fig_5_27_compare",
+               "H3 vs H4 (Fig. 5.27): classical HIL solid, hybrid dashed; right, ±12 ms around "
+               "the middle of each joint's first rise, where a lag shows as a horizontal shift")
+    with_device = [r for r in runs.values() if r.spec.device is not None
+                   and r.spec.device.unit != "nominal"]
+    breakdown = {r.spec.label: results[r.spec.label] for r in with_device}
+    out.figure(plots.lag_sources_figure(with_device, breakdown), "h4_lag_sources",
+               "Where θ5's lag comes from: the read lag of the device sample the simulation "
+               "uses (Mailbox, ticks), the age of the device's sample at the controller's "
+               "read, and the measured lag against the predicted ones")

@@ -1,0 +1,281 @@
+"""report.md of the HIL chapter: setup, tables, and the explanation of the lag, written from the
+measured numbers (each sentence that compares two numbers picks its words from the comparison).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from brahma.experiments._hil_h3h4 import BASELINE, SEPARATE, SYNCHRONOUS
+from brahma.experiments.output import ExperimentOutput
+
+THESIS = {
+    "H1": "Fig. 5.9-5.10: the tracking servo on a discretized Maxon motor model runs in real "
+          "time on the VME target (VxWorks), supervised from Simulink External Mode; it follows "
+          "the half-wave sine (5 rad/s) and the pulse. No numbers are given.",
+    "H2": "Fig. 5.13-5.19: the same controller drives the real-time simulated motor and the "
+          "physical motor at once (half-wave sine 15 rad at 5 rad/s; pulse 15 rad, 2 s "
+          "period); the responses and control signals are shown in 4 s windows; the comparison "
+          "validates the actuator model. No numbers are given.",
+    "H3": "Fig. 5.21-5.23: one finger with dynamic (flexible) coupling between actuators and "
+          "joints answers a set of test signals (Fig. 5.22) with the responses theta3..theta6.",
+    "H4": "Fig. 5.25-5.27: with one physical actuator (theta5) in the loop, theta5 shows a "
+          "small phase lag against the classical HIL, theta4 a smaller one (the dynamic "
+          "influence of one joint on the other), theta3 and theta6 less still.",
+    "cause": "§6: the lag came from the separation into different tasks - the simulation one "
+             "task, the encoder reading and control of the actuator another - with different "
+             "execution times.",
+}
+
+HEADINGS = {
+    "H1": "## H1: motor model in real time (Fig. 5.7-5.10)",
+    "H2": "## H2: simulated and physical motor, simultaneously (Fig. 5.13-5.19)",
+    "H3_H4": "## H3 and H4: classical and hybrid HIL of one finger (Fig. 5.21-5.27)",
+}
+
+
+def _f(v: Any, digits: int = 3) -> str:
+    return "-" if v is None else f"{v:.{digits}g}"
+
+
+def intro(out: ExperimentOutput) -> None:
+    out.text(
+        "What runs where. The *target* is `brahma.rt`'s executive in this process: the plant "
+        "task every 1 ms tick, the controller task every 4th tick (Ts = 4 ms, Appendix C), with "
+        "the simulated IP220 DAC (12 bit, ±10 V) and IP-Quadrature counters (2000 counts per "
+        "motor turn) between them, so the controller sees only counter readings and writes "
+        "only DAC codes. The *physical motor* is a `brahma device` node: a separate process "
+        "that stands in for a Maxon RE 25 with gearhead and encoder (full armature, stick-slip "
+        "friction, backlash, quantization, its own clock, a unit whose parameters differ from "
+        "the datasheet's), reached over the Zenoh link on a loopback port through the "
+        "DeviceDac / DeviceQuadrature boards. It is a simulation (its messages carry "
+        "FLAG_SIMULATED), not a motor: every \"physical\" result below is the device model's.\n\n"
+        "Two schedulings. *Synchronous*: one thread, fixed order (controller first at its "
+        "ticks, then the plant); a device in lockstep advances exactly one period per DAC frame "
+        "and answers each frame, so the run is deterministic and is run as fast as possible "
+        "(a real-time run gives the same numbers). *Separate tasks* (the thesis, §6): the "
+        "executive's multitask mode, a thread per task at its own rate (SCHED_FIFO, rate "
+        "monotonic), and a device that runs free on its own 1 ms clock.")
+
+
+def heading(out: ExperimentOutput, part: str) -> None:
+    out.text(HEADINGS[part])
+
+
+def h1(out: ExperimentOutput, m: dict[str, Any]) -> None:
+    rows = []
+    for name, r in m.items():
+        t = r["timing"]
+        rows.append([name, r["rms_error_rad"], r["max_abs_error_rad"], r["lag_ms"],
+                     r["peak_voltage_V"], 100 * r["saturation_fraction"], r["peak_torque_mNm"],
+                     r["max_abs_difference_to_offline_rad"],
+                     f"{t['controller']['overruns']}/{t['motor']['overruns']}",
+                     f"{_f(t['controller'].get('latency_p99_us'))}/"
+                     f"{_f(t['motor'].get('latency_p99_us'))}"])
+    out.table(["reference", "RMS error (rad)", "max error (rad)", "lag (ms)", "peak |u| (V)",
+               "at ±10 V (%)", "peak torque (mN·m)", "max |θ − offline θ| (rad)",
+               "overruns ctrl/motor", "latency p99 ctrl/motor (µs)"], rows)
+    sine = m["sine"]
+    out.text(
+        f"The real-time run reproduces the offline simulation of the same loop (the control "
+        f"chapter's `run_motor`, exact positions) to "
+        f"{sine['max_abs_difference_to_offline_rad']:.2g} rad: the difference is the encoder's "
+        "quantization (π/1000 rad a count) and the 12-bit "
+        "DAC, which the offline run leaves out. The error itself is the Appendix C servo's: "
+        "its closed loop on this motor is slow (continuous poles near −12.8 ± 12.4j and −199 "
+        "rad/s, `brahma.control.appendix_c.closed_loop_poles`), so it lags the 5 rad/s sine "
+        f"by {sine['lag_ms']:.0f} ms (cross-correlation) and rounds the pulse. Timing: the "
+        "counts the controller read were always those of its own tick (synchronous mode); "
+        "late ticks were caught up (policy catch_up), so the values do not depend on them.")
+
+
+def h2(out: ExperimentOutput, m: dict[str, Any]) -> None:
+    d = m["device"]
+    rows = [[name, r["rms_difference_rad"], r["max_abs_difference_rad"],
+             r["lag_physical_behind_simulated_ms"], r["rms_voltage_difference_V"],
+             r["physical"]["rms_error_rad"], r["simulated"]["rms_error_rad"],
+             r["lockstep_mismatches"], r["replica_max_abs_difference_rad"]]
+            for name, r in m.items() if name in ("sine", "pulse")]
+    out.table(["reference", "RMS(phys − sim) (rad)", "max |phys − sim| (rad)",
+               "lag phys behind sim (ms)", "RMS voltage diff (V)", "RMS error phys (rad)",
+               "RMS error sim (rad)", "lockstep mismatches", "max |replica − node| (rad)"],
+              rows)
+    diff_rows = [[k, v["nominal"], v["device"], 100 * (v["device"] / v["nominal"] - 1)]
+                 for k, v in d["differences"].items()]
+    diff_rows += [["dry friction, Coulomb / static (N·m)", 0.0,
+                   f"{d['friction_Nm']['coulomb']:.3g} / {d['friction_Nm']['static']:.3g}",
+                   "-"],
+                  ["gearhead backlash (rad)", 0.0, d["backlash_rad"], "-"],
+                  ["amplifier offset (V)", 0.0, d["amp_offset_V"], "-"]]
+    out.text(f"The device (`DeviceModel.differences()` and its extras): unit {d['unit']}, load "
+             f"{d['load']} (a flywheel on the gearhead output, as a motor on the bench), "
+             f"{d['mode']} at {d['period_s'] * 1e3:g} ms per frame.")
+    out.table(["value", "nominal (plant's model)", "device", "difference (%)"], diff_rows)
+    att = m["attribution"]
+    for name in att:
+        ranked = sorted(att[name].items(), key=lambda kv: -kv[1]["rms_difference_rad"])
+        out.table([f"{name}: device model", "RMS(phys − sim) (rad)", "lag (ms)"],
+                  [[k, v["rms_difference_rad"], v["lag_ms"]] for k, v in ranked])
+    sine = m["sine"]
+    att_s = {k: v for k, v in att["sine"].items() if not k.startswith(("all", "nominal"))}
+    top = sorted(att_s.items(), key=lambda kv: -kv[1]["rms_difference_rad"])
+    exact = all(m[n]["replica_max_abs_difference_rad"] == 0.0 for n in ("sine", "pulse"))
+    out.text(
+        "Why the two motors differ. "
+        + ("In lockstep the node is deterministic: the same closed loop replayed in this process "
+           "on the same device model reproduces the node's counts exactly, so the H2 "
+           "difference contains no timing at all, only the device's parameters. "
+           if exact else
+           "The replica of the loop in this process did not reproduce the node's counts "
+           "exactly (see the table): part of the difference is not the device's parameters. ")
+        + f"Taken one at a time (tables above), {top[0][0]} makes the largest difference "
+        f"({top[0][1]['rms_difference_rad']:.3g} rad RMS on the sine), then {top[1][0]} "
+        f"({top[1][1]['rms_difference_rad']:.3g} rad); the nominal device model, which still "
+        "has the full armature and its flywheel, differs by "
+        f"{att['sine']['nominal (datasheet values)']['rms_difference_rad']:.2g} rad. Against a "
+        f"15 rad reference the whole difference is {sine['rms_difference_rad']:.3g} rad RMS and "
+        f"the responses are shifted by {sine['lag_physical_behind_simulated_ms']:.2g} ms: the "
+        "actuator model predicts the device's response closely, which is the point of the "
+        "thesis's comparison.")
+
+
+def h3_h4(out: ExperimentOutput, m: dict[str, Any]) -> None:
+    runs = m["runs"]
+    sig_rows = [[j, f"{mv['amplitude_rad']:g}", f"{mv['start_s']:g}", f"{mv['rise_s']:g}",
+                 f"{mv['hold_s']:g}"] for j, moves in m["signals"].items() for mv in moves]
+    out.text(
+        f"Finger {m['finger']} (θ3 abduction, θ4-θ6 flexion), each joint driven through the "
+        "flexible coupling Kc, Bc of Fig. 5.21 (the plant at 1 kHz, implicit-midpoint IMEX); "
+        "the multivariable servo (Eq. 4.4-4.7) with K from eigenstructure assignment for the "
+        f"{m['eigenvalues']} set on the rigid, reduced-armature linear model (cond V = "
+        f"{m['gain_cond_V']:.3g}). The thesis does not give its test signals; the project's "
+        "(Fig. 5.22 below): each joint a minimum-jerk rise, a hold and a return, staggered, "
+        "then a grasp of θ4-θ6 together.")
+    out.table(["joint", "amplitude (rad)", "start (s)", "rise (s)", "hold (s)"], sig_rows)
+    joints = list(next(iter(runs.values()))["lag_ms"])
+    rows = []
+    for label, r in runs.items():
+        rows.append([label, *[r["lag_ms"][j] for j in joints],
+                     *[1e3 * r["rms_difference_rad"][j] for j in joints], r["max_abs_voltage_V"]])
+    out.text(f"Lag (ms) of each run's joint responses behind the classical HIL in the "
+             f"synchronous scheduling ({BASELINE}), by cross-correlation on the 1 kHz grid with "
+             "parabolic sub-sample refinement (`brahma.hil.phase_lag`); positive = behind. And "
+             "the RMS difference to it (mrad).")
+    out.table(["run", *[f"lag {j}" for j in joints], *[f"RMS Δ {j}" for j in joints],
+               "max |u| (V)"], rows)
+    _lag_sources(out, runs)
+
+
+def _lag_sources(out: ExperimentOutput, runs: dict[str, Any]) -> None:
+    dev = {k: r for k, r in runs.items() if r["device"] is not None}
+    rows = []
+    for label, r in dev.items():
+        age = r.get("sample_age_at_read_ms") or {}
+        rows.append([label, r["device_sample_read_lag_mean_ticks"], r["predicted_read_lag_ms"],
+                     _f(age.get("mean")), r["predicted_read_lag_plus_age_ms"],
+                     _f(r.get("controller_read_latency_ms")), _f(r.get("dac_one_way_ms")),
+                     _f(r["used_sample_delay_ms"]), _f(r["device_motion_lag_ms"]),
+                     _f(r["used_sample_delay_plus_device_motion_lag_ms"]),
+                     r["held_motor_angle_lag_ms"], r["theta5_lag_ms"]])
+    out.text("### Where θ5's lag comes from\n\n"
+             "Per hybrid run, in ms unless marked: (1) the mean read lag of the device sample "
+             "the simulation used (Mailbox, 1 ms ticks) and (2) the lag it predicts; (3) the "
+             "age of the device's newest sample when the controller read it (its send stamp; "
+             "same host clock) and (4) the prediction with it; (5) how long after its tick the "
+             "controller read; (6) the DAC frame's one-way link delay to the device (which then "
+             "holds it until its next own tick, 0.5 ms on average); (7) the mean delay of the "
+             "sample the plant used behind the plant's own time, on the device's own clock "
+             "(its samples of tick k stand at origin + k ms); (8) the lag of the device's own "
+             "motion (every sample it sent, on its own clock) behind the classical run's θ5 "
+             "motor, and (9) = (7) + (8), the lag that predicts for the motor angle the "
+             "simulation held, (10) measured; (11) the measured θ5 joint lag. In lockstep, "
+             "(7)-(9) hold by construction: the sample at tick k is the device's state at k.")
+    out.table(["run", "(1) read lag (ticks)", "(2) = (1) × 1 ms", "(3) sample age",
+               "(4) = (2) + (3)", "(5) read after tick", "(6) DAC link", "(7) used delay",
+               "(8) device motion lag", "(9) = (7) + (8)", "(10) held motor lag",
+               "(11) θ5 lag"], rows)
+    sep, syn = runs[SEPARATE], runs[SYNCHRONOUS]
+    text = [
+        f"Synchronous scheduling: the simulation used the device's sample of its own tick at "
+        f"every tick (read lag histogram {syn['device_sample_read_lag_ticks']}); the device "
+        f"waited for each frame (round trip p50 {syn['round_trip_ms']['p50']:.2f} ms, p99 "
+        f"{syn['round_trip_ms']['p99']:.2f} ms, which costs wall time, not simulated time), "
+        f"so θ5 lags by only {syn['theta5_lag_ms']:.3g} ms, "
+        + ("within" if abs(syn["theta5_lag_ms"]) <= 4.0 else "outside")
+        + " one controller period (4 ms); what remains is the device's differing parameters "
+        "(compare the nominal-unit run where present)."]
+    hist = sep["device_sample_read_lag_ticks"]
+    age = sep["sample_age_at_read_ms"]["mean"]
+    pred, pred_age = sep["predicted_read_lag_ms"], sep["predicted_read_lag_plus_age_ms"]
+    meas = sep["theta5_lag_ms"]
+    closer = "the read lag alone" if abs(meas - pred) <= abs(meas - pred_age) else \
+        "the read lag plus the sample age"
+    text.append(
+        f"Separate tasks: the controller task reads the device's count at its 4 ms ticks and "
+        f"the plant task, every 1 ms, uses the controller's last reading: a sample and hold. "
+        f"The simulation's sample was 0-3 ticks old by the hold, more when the plant thread "
+        f"ran before the controller's (histogram {hist}; mean "
+        f"{sep['device_sample_read_lag_mean_ticks']:.2f} ticks, predicting {pred:.2f} ms), and "
+        f"the count was already {age:.2f} ms old when read (the device's own 1 ms clock phase, "
+        f"the link and the receiving thread), predicting {pred_age:.2f} ms with it. Measured: "
+        f"θ5 lags by {meas:.2f} ms, closer to {closer}.")
+    if sep.get("device_motion_lag_ms") is not None:
+        text.append(
+            "Why the sample's age does not show: the servo closes its θ5 loop on the same count "
+            "the simulation then holds, so it drives the device's real motion ahead of that "
+            f"count - the device's own motion is {sep['device_motion_lag_ms']:+.2f} ms against "
+            "the classical motor, by its samples' own tick times - while the sample the "
+            f"simulation used was {sep['used_sample_delay_ms']:.2f} ms behind the plant's time; "
+            f"together {sep['used_sample_delay_plus_device_motion_lag_ms']:+.2f} ms, against "
+            f"the measured {sep['held_motor_angle_lag_ms']:+.2f} ms of the held motor angle "
+            f"and {meas:+.2f} ms of the joint. What the controller does not see - the hold "
+            "after its read, and which thread ran first - is what the joint lags by.")
+    one = runs.get("hybrid, encoder read in the control task, one thread")
+    race = runs.get("classical, separate tasks")
+    coupling = (
+        f"In the one-thread run (the control task's read and hold, without the race) θ5 lags "
+        f"by {one['lag_ms']['theta5']:+.2f} ms and the others by at most "
+        f"{max(abs(one['lag_ms'][j]) for j in ('theta3', 'theta4', 'theta6')):.3f} ms; the "
+        "coupling of θ5 into its neighbours shows in the RMS differences: θ4 "
+        f"{1e3 * one['rms_difference_rad']['theta4']:.3f} mrad, θ6 "
+        f"{1e3 * one['rms_difference_rad']['theta6']:.3f}, θ3 "
+        f"{1e3 * one['rms_difference_rad']['theta3']:.3f} (θ5 "
+        f"{1e3 * one['rms_difference_rad']['theta5']:.3f}). " if one else "")
+    text.append(
+        f"θ4: {sep['lag_ms']['theta4']:+.2f} ms (separate tasks) and "
+        f"{syn['lag_ms']['theta4']:+.3f} ms (synchronous); θ3 {sep['lag_ms']['theta3']:+.2f} / "
+        f"{syn['lag_ms']['theta3']:+.3f} ms; θ6 {sep['lag_ms']['theta6']:+.2f} / "
+        f"{syn['lag_ms']['theta6']:+.3f} ms. In separate tasks every joint also carries the "
+        "race between the plant and controller threads: which one runs first at a shared tick "
+        "decides whether a new voltage acts at once or a tick later"
+        + (" (the classical run in separate tasks alone: θ3..θ6 "
+           + ", ".join(f"{race['lag_ms'][j]:+.2f}" for j in race["lag_ms"]) + " ms). "
+           if race else ". ")
+        + coupling)
+    out.text("\n\n".join(text))
+
+
+def thesis(out: ExperimentOutput, metrics: dict[str, Any]) -> None:
+    h1, h2 = metrics["H1"], metrics["H2"]
+    l5, l4 = metrics["phase_lag_theta5_ms"], metrics["phase_lag_theta4_ms"]
+    l3, l6 = metrics["phase_lag_theta3_ms"], metrics["phase_lag_theta6_ms"]
+    rows = [
+        ["H1", THESIS["H1"], f"sine: RMS error {h1['sine']['rms_error_rad']:.3g} rad, lag "
+         f"{h1['sine']['lag_ms']:.0f} ms, peak {h1['sine']['peak_voltage_V']:.2g} V; pulse: peak "
+         f"{h1['pulse']['peak_voltage_V']:.2g} V, {100 * h1['pulse']['saturation_fraction']:.0f}"
+         " % of samples at ±10 V"],
+        ["H2", THESIS["H2"], f"RMS(phys − sim) {h2['sine']['rms_difference_rad']:.3g} rad "
+         f"(sine), {h2['pulse']['rms_difference_rad']:.3g} rad (pulse) on 15 rad; lag "
+         f"{h2['sine']['lag_physical_behind_simulated_ms']:.2g} ms"],
+        ["H3", THESIS["H3"], "Fig. 5.23 below the test signals"],
+        ["H4", THESIS["H4"], f"separate tasks: θ5 {l5['separate_tasks']:+.2f}, θ4 "
+         f"{l4['separate_tasks']:+.2f}, θ3 {l3['separate_tasks']:+.2f}, θ6 "
+         f"{l6['separate_tasks']:+.2f} ms; synchronous: θ5 {l5['synchronous']:+.3f}, θ4 "
+         f"{l4['synchronous']:+.3f}, θ3 {l3['synchronous']:+.3f}, θ6 {l6['synchronous']:+.3f} "
+         "ms"],
+        ["cause", THESIS["cause"], "the read lag of the device sample in the simulation "
+         "(sample and hold of the control task's encoder read, and the thread race); removed "
+         "by the synchronous scheduling (lockstep device, one thread)"],
+    ]
+    out.text("## The thesis's statements beside this reproduction")
+    out.table(["", "thesis", "here"], rows)
