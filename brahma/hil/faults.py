@@ -378,7 +378,8 @@ class FaultyPublisher:
 
 
 class FaultyLink(Link):
-    """A `Link` whose publishers on the spec's topics inject its faults (module docstring).
+    """A `Link` whose publishers on the spec's topics inject its faults (module docstring);
+    `set_faults` changes them while it runs (a spec without faults passes every message).
     Receiving is untouched."""
 
     def __init__(self, config: LinkConfig, faults: str | FaultSpec,
@@ -396,11 +397,21 @@ class FaultyLink(Link):
 
     def _declare_publisher(self, topic: str, qos: tuple[Any, Any]) -> Any:
         pub = super()._declare_publisher(topic, qos)
-        if not (self.faults.active and self.faults.applies_to_topic(topic)):
+        if not self.faults.applies_to_topic(topic):
             return pub
         faulty = FaultyPublisher(pub, topic, self.faults, self._scheduler)
         self._faulty[topic] = faulty  # a probe (no outlet yet) is replaced by the outlet
         return faulty
+
+    def set_faults(self, faults: str | FaultSpec) -> None:
+        """Change the faults from the next message on (e.g. a loss that starts mid-run). The
+        topics that are faulted stay those of the spec the link was opened with; each keeps
+        its own stream of decisions."""
+        spec = as_spec(faults)
+        self.faults = spec
+        for pub in self._faulty.values():
+            with pub._lock:
+                pub.spec = spec
 
     def faults_snapshot(self) -> dict[str, Any]:
         """The spec and, per faulted topic, messages / dropped / duplicated / delayed / held

@@ -6,6 +6,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from pathlib import Path
 
 from brahma.hil.faults import FaultyLink
 from brahma.hil.link import Link, free_local_port
@@ -13,27 +14,34 @@ from brahma.hil.schema import Command, CommandCode
 from brahma.io.device_board import COMMAND_TOPIC, DeviceDac, DeviceQuadrature
 
 DEADLINE_S = 20.0
+FAULT_DEVICE = Path(__file__).with_name("fault_device.py")
 DEVICE_NODE = 11
 EXT_TOKEN = "reliability-ext-token"  # the session's `brahma target --ext` (conftest)
 
 
 class DeviceProcess:
     """A `brahma device --channel 0` process connected to this side's link on `rig`.
-    `faults`: a spec for this side's publishers (the DAC frames and commands it sends)."""
+    `faults`: a spec for this side's publishers (the DAC frames and commands it sends);
+    `device_faults`: a spec for the device's own publishers (its counts, heartbeats, statuses;
+    then the node runs as fault_device.py, free mode)."""
 
-    def __init__(self, rig, *args, mode="free", faults=None, stale_after=20,
-                 watchdog_s=0.1):
+    def __init__(self, rig, *args, mode="free", faults=None, device_faults=None,
+                 stale_after=20, watchdog_s=0.1):
         port = free_local_port()
         listen = [f"tcp/127.0.0.1:{port}"]
         self.link = (Link.open(1, rig=rig, listen=listen) if faults is None
                      else FaultyLink.open(1, faults=faults, rig=rig, listen=listen))
         self.stderr = tempfile.TemporaryFile(mode="w+")
         self.summary = None
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "brahma.host.cli", "device", "--node-id", str(DEVICE_NODE),
-             "--connect", listen[0], "--rig", rig, "--channel", "0", "--mode", mode,
-             "--watchdog-s", str(watchdog_s), "--idle-timeout-s", "60", *args],
-            stdout=subprocess.PIPE, stderr=self.stderr, text=True)
+        if device_faults is None:
+            cmd = ["-m", "brahma.host.cli", "device", "--node-id", str(DEVICE_NODE),
+                   "--connect", listen[0], "--rig", rig, "--channel", "0", "--mode", mode,
+                   "--idle-timeout-s", "60", *args]
+        else:
+            cmd = [str(FAULT_DEVICE), "--node-id", str(DEVICE_NODE), "--connect", listen[0],
+                   "--rig", rig, "--inject", device_faults]
+        self.proc = subprocess.Popen([sys.executable, *cmd, "--watchdog-s", str(watchdog_s)],
+                                     stdout=subprocess.PIPE, stderr=self.stderr, text=True)
         self.dac = DeviceDac(self.link)
         self.quad = DeviceQuadrature(self.link, self.dac)
         self.dac.configure()

@@ -83,7 +83,7 @@ def expected_counts(names, copies):
 
 @pytest.fixture
 def device():
-    dev = DeviceProcess("badmsg", "--watchdog-s", "0.5").activate()
+    dev = DeviceProcess("badmsg", watchdog_s=0.5).activate()
     yield dev
     dev.stop()
 

@@ -305,3 +305,16 @@ def test_the_random_module_is_not_touched():
     state = random.getstate()
     fates(FaultSpec(drop=0.5), 100)
     assert random.getstate() == state
+
+
+def test_faults_can_start_mid_run(link_pair):
+    tx, rx = link_pair("none")
+    inbox = send_statuses(tx, rx, "s", 200)
+    tx.set_faults("drop=1")
+    for k in range(200, 300):
+        tx.publish("s", Status(Severity.INFO, NodeState.RUNNING, k), tick=k)
+    tx.set_faults("none")
+    tx.publish("s", Status(Severity.INFO, NodeState.RUNNING, 0), tick=300)
+    s = settled(inbox, 1, 201)
+    assert s.delivered == 201 and s.lost == 100 and s.last_seq == 300
+    assert tx.faults_snapshot()["topics"]["s"]["dropped"] == 100

@@ -1,0 +1,41 @@
+"""Child process of the reliability tests: `brahma device` (free mode, channel 0, unit bench-1)
+with faults injected on its own publishers, until STOP; then its summary and what was injected
+as one JSON line on stdout.
+
+    python fault_device.py --connect tcp/127.0.0.1:PORT --rig RIG --inject SPEC [--node-id 11]
+"""
+
+import argparse
+import json
+import sys
+import threading
+
+from brahma.hil import device_model as dm
+from brahma.hil.device_node import DeviceNode, NodeConfig
+from brahma.hil.faults import FaultyLink
+
+
+def main() -> int:
+    p = argparse.ArgumentParser()
+    p.add_argument("--connect", required=True)
+    p.add_argument("--rig", required=True)
+    p.add_argument("--inject", default="none")
+    p.add_argument("--node-id", type=int, default=11)
+    p.add_argument("--watchdog-s", type=float, default=0.1)
+    args = p.parse_args()
+    model, seed = dm.build_named("bench-1", seed=1)
+    config = NodeConfig(args.node_id, 0, rig=args.rig, connect=(args.connect,),
+                        watchdog_s=args.watchdog_s, idle_timeout_s=60.0)
+    link = FaultyLink.open(args.node_id, faults=args.inject, rig=args.rig,
+                           connect=[args.connect], simulated=True)
+    node = DeviceNode(model, dm.initial_state(model, seed), config, link=link)
+    try:
+        code = node.run(threading.Event())
+        print(json.dumps({**node.summary(), "faults": link.faults_snapshot()}), flush=True)
+        return code
+    finally:
+        link.close()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
