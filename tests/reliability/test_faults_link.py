@@ -284,9 +284,19 @@ def test_pause_resume_and_kill_a_process():
 
     child = subprocess.Popen([sys.executable, "-c", "import time\nwhile True: time.sleep(.01)"])
     try:
-        with paused(child):
+        def state():
             with open(f"/proc/{child.pid}/stat") as f:
-                assert f.read().split(") ")[1][0] == "T"  # stopped
+                return f.read().split(") ")[1][0]
+
+        with paused(child):
+            deadline = time.monotonic() + DEADLINE_S  # the signal is delivered asynchronously
+            while state() != "T" and time.monotonic() < deadline:
+                time.sleep(0.001)
+            assert state() == "T"  # stopped
+        deadline = time.monotonic() + DEADLINE_S
+        while state() == "T" and time.monotonic() < deadline:
+            time.sleep(0.001)
+        assert state() != "T"  # running again
         pause(child.pid)
         resume(child.pid)
         kill(child)
