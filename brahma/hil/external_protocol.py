@@ -29,7 +29,7 @@ import struct
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Self
 
 import numpy as np
 
@@ -151,13 +151,37 @@ def _token(token: Any) -> str:
     return _text("" if token is None else token, MAX_TOKEN_BYTES, "token")
 
 
+def _pack_items(head: int, items: tuple[Any, ...]) -> bytes:
+    """u64 head (acked seq or frame number), u16 count, then each item's own packing."""
+    return struct.pack("<QH", head, len(items)) + b"".join(i.pack() for i in items)
+
+
+def _read_items(r: _Reader, item: type, what: str) -> tuple[int, tuple[Any, ...]]:
+    head, n = r.fmt("QH", what)
+    return head, tuple(item.unpack(r) for _ in range(n))
+
+
+def _counts(pairs: Iterable[tuple[str, int]], what: str) -> tuple[tuple[str, int], ...]:
+    return tuple((_name(n), _u64(v, what)) for n, v in pairs)
+
+
+def _pack_counts(pairs: tuple[tuple[str, int], ...]) -> bytes:
+    """u16 count, then (str8 name, u64 value) pairs."""
+    return struct.pack("<H", len(pairs)) + b"".join(
+        _pack_string("B", n) + struct.pack("<Q", v) for n, v in pairs)
+
+
+def _read_counts(r: _Reader, what: str) -> tuple[tuple[str, int], ...]:
+    return tuple((r.string("B", f"{what} name"), r.one("Q", what))
+                 for _ in range(r.one("H", f"{what} count")))
+
+
 # --------------------------------------------------------------------------- requests
 
 @dataclass(frozen=True, slots=True)
-class ListParams:
-    """List parameters with their specs, values and versions; `names` () = all (also GET)."""
+class _NamedQuery:
+    """A request whose payload is a list of names; `names` () = all."""
 
-    OP: ClassVar[ExtOp] = ExtOp.LIST_PARAMS
     names: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
@@ -167,26 +191,22 @@ class ListParams:
         return _pack_names(self.names)
 
     @classmethod
-    def unpack(cls, r: _Reader) -> ListParams:
+    def unpack(cls, r: _Reader) -> Self:
         return cls(_read_names(r))
 
 
 @dataclass(frozen=True, slots=True)
-class ListSignals:
+class ListParams(_NamedQuery):
+    """List parameters with their specs, values and versions; `names` () = all (also GET)."""
+
+    OP: ClassVar[ExtOp] = ExtOp.LIST_PARAMS
+
+
+@dataclass(frozen=True, slots=True)
+class ListSignals(_NamedQuery):
     """List signals (taps): name, shape, rate; `names` () = all."""
 
     OP: ClassVar[ExtOp] = ExtOp.LIST_SIGNALS
-    names: tuple[str, ...] = ()
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "names", _names(self.names))
-
-    def pack(self) -> bytes:
-        return _pack_names(self.names)
-
-    @classmethod
-    def unpack(cls, r: _Reader) -> ListSignals:
-        return cls(_read_names(r))
 
 
 @dataclass(frozen=True, slots=True)
@@ -309,25 +329,21 @@ class Ack:
         object.__setattr__(self, "status", _enum(ReplyStatus, self.status, "reply status"))
         object.__setattr__(self, "tick", _i64(self.tick, "tick"))
         object.__setattr__(self, "text", _text(self.text, 0xFFFF, "ack text"))
-        versions = tuple((_name(n), _u64(v, "version")) for n, v in self.versions)
-        object.__setattr__(self, "versions", versions)
+        object.__setattr__(self, "versions", _counts(self.versions, "version"))
 
     @property
     def ok(self) -> bool:
         return self.status in (ReplyStatus.OK, ReplyStatus.QUEUED)
 
     def pack(self) -> bytes:
-        head = struct.pack("<QBq", self.acked_seq, self.status, self.tick)
-        vers = b"".join(_pack_string("B", n) + struct.pack("<Q", v) for n, v in self.versions)
-        return head + _pack_string("H", self.text) + struct.pack("<H", len(self.versions)) + vers
+        return (struct.pack("<QBq", self.acked_seq, self.status, self.tick)
+                + _pack_string("H", self.text) + _pack_counts(self.versions))
 
     @classmethod
     def unpack(cls, r: _Reader) -> Ack:
         seq, status, tick = r.fmt("QBq", "acked seq, status, tick")
         text = r.string("H", "ack text")
-        versions = tuple((r.string("B", "name"), r.one("Q", "version"))
-                         for _ in range(r.one("H", "version count")))
-        return cls(seq, status, tick, text, versions)
+        return cls(seq, status, tick, text, _read_counts(r, "version"))
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -410,13 +426,11 @@ class ParamList:
         object.__setattr__(self, "params", tuple(self.params))
 
     def pack(self) -> bytes:
-        return struct.pack("<QH", self.acked_seq, len(self.params)) + b"".join(
-            p.pack() for p in self.params)
+        return _pack_items(self.acked_seq, self.params)
 
     @classmethod
     def unpack(cls, r: _Reader) -> ParamList:
-        seq, n = r.fmt("QH", "acked seq, count")
-        return cls(seq, tuple(ParamInfo.unpack(r) for _ in range(n)))
+        return cls(*_read_items(r, ParamInfo, "acked seq, count"))
 
 
 @dataclass(frozen=True, slots=True)
@@ -453,13 +467,11 @@ class SignalList:
         object.__setattr__(self, "signals", tuple(self.signals))
 
     def pack(self) -> bytes:
-        return struct.pack("<QH", self.acked_seq, len(self.signals)) + b"".join(
-            s.pack() for s in self.signals)
+        return _pack_items(self.acked_seq, self.signals)
 
     @classmethod
     def unpack(cls, r: _Reader) -> SignalList:
-        seq, n = r.fmt("QH", "acked seq, count")
-        return cls(seq, tuple(SignalInfo.unpack(r) for _ in range(n)))
+        return cls(*_read_items(r, SignalInfo, "acked seq, count"))
 
 
 @dataclass(frozen=True, slots=True)
@@ -512,8 +524,7 @@ class RunReport:
         object.__setattr__(self, "tick", _i64(self.tick, "tick"))
         object.__setattr__(self, "text", _text(self.text, 0xFFFF, "report text"))
         object.__setattr__(self, "tasks", tuple(self.tasks))
-        counters = tuple((_name(n), _u64(v, "counter")) for n, v in self.counters)
-        object.__setattr__(self, "counters", counters)
+        object.__setattr__(self, "counters", _counts(self.counters, "counter"))
         object.__setattr__(self, "acked_seq", _u64(self.acked_seq, "acked seq"))
 
     def counter(self, name: str) -> int:
@@ -523,17 +534,14 @@ class RunReport:
         return b"".join((
             struct.pack("<QBq", self.acked_seq, self.state, self.tick),
             _pack_string("H", self.text), struct.pack("<H", len(self.tasks)),
-            *(t.pack() for t in self.tasks), struct.pack("<H", len(self.counters)),
-            *(_pack_string("B", n) + struct.pack("<Q", v) for n, v in self.counters)))
+            *(t.pack() for t in self.tasks), _pack_counts(self.counters)))
 
     @classmethod
     def unpack(cls, r: _Reader) -> RunReport:
         seq, state, tick = r.fmt("QBq", "acked seq, state, tick")
         text = r.string("H", "report text")
         tasks = tuple(TaskTiming.unpack(r) for _ in range(r.one("H", "task count")))
-        counters = tuple((r.string("B", "counter name"), r.one("Q", "counter"))
-                         for _ in range(r.one("H", "counter count")))
-        return cls(state, tick, text, tasks, counters, seq)
+        return cls(state, tick, text, tasks, _read_counts(r, "counter"), seq)
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -615,13 +623,11 @@ class SignalFrame:
         return next((b for b in self.blocks if b.name == name), None)
 
     def pack(self) -> bytes:
-        return struct.pack("<QH", self.frame, len(self.blocks)) + b"".join(
-            b.pack() for b in self.blocks)
+        return _pack_items(self.frame, self.blocks)
 
     @classmethod
     def unpack(cls, r: _Reader) -> SignalFrame:
-        frame, n = r.fmt("QH", "frame, block count")
-        return cls(frame, tuple(SignalBlock.unpack(r) for _ in range(n)))
+        return cls(*_read_items(r, SignalBlock, "frame, block count"))
 
 
 ExtBody = (ListParams | ListSignals | GetStatus | RunCommand | SetParams | StreamRequest | Ack
