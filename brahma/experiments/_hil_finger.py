@@ -209,7 +209,10 @@ class DeviceCoupling:
     def controller_register(self, tick: int, k: int) -> int:
         """The theta5 counter reading the controller uses at sample k (tick `tick`)."""
         if self.lockstep:
-            return self.reading.read().value.register  # written for this tick by the plant
+            s = self.reading.read()  # written for this tick by the plant, at the tick before
+            if s.tick != tick:
+                self.mismatches += 1
+            return s.value.register
         r = self._read(tick)
         now = time.monotonic_ns()
         self.trace.read_ns[k] = now

@@ -35,6 +35,8 @@ MAX_LAG_S = 0.05
 BASELINE = "classical, synchronous"
 SEPARATE = "hybrid, separate tasks"
 SYNCHRONOUS = "hybrid, synchronous"
+NOMINAL_SYNC = "hybrid (nominal unit), synchronous"
+SYNC_REALTIME = "hybrid, synchronous, real time"
 
 
 @dataclass(frozen=True)
@@ -55,11 +57,11 @@ def run_specs(cfg: FingerConfig) -> list[RunSpec]:
              RunSpec(SYNCHRONOUS, "synchronous", False, dev("lockstep")),
              RunSpec(SEPARATE, "multitask", True, dev("free"))]
     if cfg.extra_runs:
-        specs += [RunSpec("hybrid, synchronous, real time", "synchronous", True,
+        specs += [RunSpec(SYNC_REALTIME, "synchronous", True,
                           dev("lockstep")),
                   RunSpec("hybrid, encoder read in the control task, one thread",
                           "synchronous", True, dev("free")),
-                  RunSpec("hybrid (nominal unit), synchronous", "synchronous", False,
+                  RunSpec(NOMINAL_SYNC, "synchronous", False,
                           dev("lockstep", "nominal")),
                   RunSpec("hybrid (nominal unit), separate tasks", "multitask", True,
                           dev("free", "nominal"))]
@@ -99,8 +101,9 @@ def lag_ms(a: np.ndarray, b: np.ndarray, dt: float = H) -> float:
     return cross_correlation_lag(a, b, dt, max_lag_s=MAX_LAG_S).lag_ms
 
 
-def analyse(run: FingerRun, base: FingerRun, j5: int) -> dict[str, Any]:
-    """Lags and RMS differences per joint behind the baseline, and the lag sources."""
+def analyse(run: FingerRun, base: FingerRun, j5: int, ref: np.ndarray) -> dict[str, Any]:
+    """Lags and RMS differences per joint behind the baseline, the tracking error against the
+    references `ref` (per plant tick), and the lag sources."""
     tb, tr = base.trace, run.trace
     m = tb.q.shape[1]
     out: dict[str, Any] = {
@@ -109,6 +112,7 @@ def analyse(run: FingerRun, base: FingerRun, j5: int) -> dict[str, Any]:
         {"mode": run.spec.device.mode, "unit": run.spec.device.unit},
         "lag_ms": {JOINTS[j]: lag_ms(tb.q[:, j], tr.q[:, j]) for j in range(m)},
         "rms_difference_rad": {JOINTS[j]: rms(tr.q[:, j] - tb.q[:, j]) for j in range(m)},
+        "rms_tracking_error_rad": {JOINTS[j]: rms(ref[:, j] - tr.q[:, j]) for j in range(m)},
         "max_abs_voltage_V": float(np.nanmax(np.abs(tr.u))),
         "counts_read_lag_ticks": run.counts_lag.histogram if run.counts_lag else {},
         "timing": timing(run.run)}
@@ -190,7 +194,10 @@ def h3_h4(out: ExperimentOutput, hand: HandModel, cfg: FingerConfig) -> dict[str
                 {"t_s": tr.tc, **{f"u_{n}_V": tr.u[:, j] for j, n in enumerate(JOINTS)},
                  **{f"measured_{n}_rad": tr.measured[:, j] for j, n in enumerate(JOINTS)}})
     base = runs[BASELINE]
-    results = {label: analyse(run, base, j5) for label, run in runs.items()}
+    results = {label: analyse(run, base, j5, ref) for label, run in runs.items()}
+    if SYNC_REALTIME in runs:  # deterministic: the real-time run must be the same run
+        results[SYNC_REALTIME]["max_abs_difference_to_as_fast_as_possible_rad"] = float(
+            np.max(np.abs(runs[SYNC_REALTIME].trace.q - runs[SYNCHRONOUS].trace.q)))
     _figures(out, setup, runs, results, t, ref, cfg)
     return {"finger": "IV", "physical_joint": "IV_theta5", "window_s": cfg.window_s,
             "eigenvalues": "nominal {-40, -50, -60} x 4", "coupling": "flexible",
@@ -227,7 +234,8 @@ def _figures(out: ExperimentOutput, setup: FingerSetup, runs: dict[str, FingerRu
                "H3 vs H4 (Fig. 5.27): classical HIL solid, hybrid dashed; right, ±12 ms around "
                "the middle of each joint's first rise, where a lag shows as a horizontal shift")
     with_device = [r for r in runs.values() if r.spec.device is not None
-                   and r.spec.device.unit != "nominal"]
+                   and r.spec.device.unit != "nominal" and not (r.spec.lockstep
+                                                                and r.spec.realtime)]
     breakdown = {r.spec.label: results[r.spec.label] for r in with_device}
     out.figure(plots.lag_sources_figure(with_device, breakdown), "h4_lag_sources",
                "Where θ5's lag comes from: the read lag of the device sample the simulation "

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import textwrap
 from collections.abc import Mapping, Sequence
 
 import numpy as np
@@ -210,10 +211,10 @@ def lag_sources_figure(runs: Sequence[FingerRun], breakdown: Mapping[str, Mappin
     for i, (key, label) in enumerate(bars):
         vals = [breakdown[n][key] if breakdown[n][key] is not None else np.nan for n in names]
         ax[2].barh(y + (i - (len(bars) - 1) / 2) * h, vals, h, label=label)
-    ax[2].set_yticks(y, names, fontsize=8)
+    ax[2].set_yticks(y, [textwrap.fill(n, 24) for n in names], fontsize=8)
     ax[2].invert_yaxis()
     ax[2].axvline(0, color="k", lw=0.8)
-    ax[2].legend(fontsize=7, loc="lower right")
+    ax[2].legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2)
     _finish(ax[2], "", "behind the classical HIL (ms)")
     ax[2].set_xlabel("ms")
     return fig

@@ -6,7 +6,13 @@ from __future__ import annotations
 
 from typing import Any
 
-from brahma.experiments._hil_h3h4 import BASELINE, SEPARATE, SYNCHRONOUS
+from brahma.experiments._hil_h3h4 import (
+    BASELINE,
+    NOMINAL_SYNC,
+    SEPARATE,
+    SYNC_REALTIME,
+    SYNCHRONOUS,
+)
 from brahma.experiments.output import ExperimentOutput
 
 THESIS = {
@@ -66,7 +72,7 @@ def h1(out: ExperimentOutput, m: dict[str, Any]) -> None:
     rows = []
     for name, r in m.items():
         t = r["timing"]
-        rows.append([name, r["rms_error_rad"], r["max_abs_error_rad"], r["lag_ms"],
+        rows.append([name, r["rms_error_rad"], r["max_abs_error_rad"], _f(r["lag_ms"]),
                      r["peak_voltage_V"], 100 * r["saturation_fraction"], r["peak_torque_mNm"],
                      r["max_abs_difference_to_offline_rad"],
                      f"{t['controller']['overruns']}/{t['motor']['overruns']}",
@@ -202,8 +208,10 @@ def _lag_sources(out: ExperimentOutput, runs: dict[str, Any]) -> None:
         f"{syn['round_trip_ms']['p99']:.2f} ms, which costs wall time, not simulated time), "
         f"so θ5 lags by only {syn['theta5_lag_ms']:.3g} ms, "
         + ("within" if abs(syn["theta5_lag_ms"]) <= 4.0 else "outside")
-        + " one controller period (4 ms); what remains is the device's differing parameters "
-        "(compare the nominal-unit run where present)."]
+        + " one controller period (4 ms); what remains is the device's differing parameters"
+        + (f" (with the nominal unit: {runs[NOMINAL_SYNC]['theta5_lag_ms']:.3g} ms)."
+           if NOMINAL_SYNC in runs else ".")
+        + (_realtime_sentence(runs[SYNC_REALTIME]) if SYNC_REALTIME in runs else "")]
     hist = sep["device_sample_read_lag_ticks"]
     age = sep["sample_age_at_read_ms"]["mean"]
     pred, pred_age = sep["predicted_read_lag_ms"], sep["predicted_read_lag_plus_age_ms"]
@@ -230,6 +238,19 @@ def _lag_sources(out: ExperimentOutput, runs: dict[str, Any]) -> None:
             f"the measured {sep['held_motor_angle_lag_ms']:+.2f} ms of the held motor angle "
             f"and {meas:+.2f} ms of the joint. What the controller does not see - the hold "
             "after its read, and which thread ran first - is what the joint lags by.")
+    if sep.get("dac_one_way_ms") is not None:
+        frames_sep = (sep.get("device_node") or {}).get("frames")
+        frames_syn = (syn.get("device_node") or {}).get("frames")
+        text.append(
+            "The DAC side: in the synchronous scheduling the plant task re-sends the held θ5 "
+            f"code every tick ({frames_syn} frames), so the device's voltage is the simulated "
+            "motors' sample and hold exactly; in separate tasks the controller sends one frame "
+            f"per sample ({frames_sep} frames), which reached the device after "
+            f"{sep['dac_one_way_ms']:.2f} ms on average and then waited for the device's next "
+            f"own tick ({sep['dac_hold_in_device_ms']:.1f} ms on average). That delay is inside "
+            "the θ5 servo loop, like the sample's age: the servo sees both in the count and "
+            "corrects for them, and what is left of them is in the device's own motion lag "
+            "(8).")
     one = runs.get("hybrid, encoder read in the control task, one thread")
     race = runs.get("classical, separate tasks")
     coupling = (
@@ -248,11 +269,28 @@ def _lag_sources(out: ExperimentOutput, runs: dict[str, Any]) -> None:
         f"{syn['lag_ms']['theta6']:+.3f} ms. In separate tasks every joint also carries the "
         "race between the plant and controller threads: which one runs first at a shared tick "
         "decides whether a new voltage acts at once or a tick later"
-        + (" (the classical run in separate tasks alone: θ3..θ6 "
+        + (f" (the classical run in separate tasks: the plant had stepped first in "
+           f"{_ahead_percent(race):.0f} % of the controller's samples, and θ3..θ6 lag "
            + ", ".join(f"{race['lag_ms'][j]:+.2f}" for j in race["lag_ms"]) + " ms). "
            if race else ". ")
         + coupling)
     out.text("\n\n".join(text))
+
+
+def _ahead_percent(run: dict[str, Any]) -> float:
+    """Share of controller samples that read the plant's state of the next tick (lag -1)."""
+    hist = {int(k): v for k, v in run["counts_read_lag_ticks"].items()}
+    return 100.0 * sum(v for k, v in hist.items() if k < 0) / max(1, sum(hist.values()))
+
+
+def _realtime_sentence(r: dict[str, Any]) -> str:
+    t = r["timing"]
+    return (f" Run in real time instead, the synchronous scheduling overran "
+            f"{t['<tick>']['overruns']} of {t['<tick>']['activations']} ticks (the lockstep "
+            f"round trip is about a tick long) and caught up, and its joint angles differ from "
+            f"the as-fast-as-possible run's by "
+            f"{r['max_abs_difference_to_as_fast_as_possible_rad']:.3g} rad: the lockstep "
+            "scheduling does not depend on the clock.")
 
 
 def thesis(out: ExperimentOutput, metrics: dict[str, Any]) -> None:
@@ -267,7 +305,10 @@ def thesis(out: ExperimentOutput, metrics: dict[str, Any]) -> None:
         ["H2", THESIS["H2"], f"RMS(phys − sim) {h2['sine']['rms_difference_rad']:.3g} rad "
          f"(sine), {h2['pulse']['rms_difference_rad']:.3g} rad (pulse) on 15 rad; lag "
          f"{h2['sine']['lag_physical_behind_simulated_ms']:.2g} ms"],
-        ["H3", THESIS["H3"], "Fig. 5.23 below the test signals"],
+        ["H3", THESIS["H3"], "Fig. 5.23; classical run (synchronous): RMS tracking error "
+         + ", ".join(f"{j.replace('theta', 'θ')} {1e3 * v:.0f}" for j, v in
+                     metrics["H3_H4"]["runs"][BASELINE]["rms_tracking_error_rad"].items())
+         + f" mrad, peak |u| {metrics['H3_H4']['runs'][BASELINE]['max_abs_voltage_V']:.2g} V"],
         ["H4", THESIS["H4"], f"separate tasks: θ5 {l5['separate_tasks']:+.2f}, θ4 "
          f"{l4['separate_tasks']:+.2f}, θ3 {l3['separate_tasks']:+.2f}, θ6 "
          f"{l6['separate_tasks']:+.2f} ms; synchronous: θ5 {l5['synchronous']:+.3f}, θ4 "
