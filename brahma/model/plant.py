@@ -285,11 +285,12 @@ def applied_input(model: PlantModel, u: np.ndarray, out: np.ndarray | None = Non
     return np.maximum(out, -lim, out=out)
 
 
-def derivatives(model: PlantModel, data: PlantData, x: np.ndarray, u: np.ndarray,
-                out: np.ndarray | None = None) -> np.ndarray:
-    """x' = f(x, u): one matrix product and one ABA call (module docstring)."""
-    L = model.layout
-    n = L.n
+def affine_part(model: PlantModel, data: PlantData, x: np.ndarray, u: np.ndarray,
+                out: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(out, tau): r = W [x; sat(u)] (module docstring); `out` holds its first n rows (x'
+    but for the joint accelerations, left for the caller's ABA), `tau` the joint torques (a
+    view into `data`, valid until the next call)."""
+    n = model.layout.n
     xu, r = data.xu, data.r
     xu[:n] = x
     applied_input(model, u, out=xu[n:])
@@ -297,7 +298,15 @@ def derivatives(model: PlantModel, data: PlantData, x: np.ndarray, u: np.ndarray
     if out is None:
         out = np.empty(n)
     out[:] = r[:n]
-    out[L.v] = pin.aba(model.pin_model, data.pin_data, x[L.q], x[L.v], r[n:])
+    return out, r[n:]
+
+
+def derivatives(model: PlantModel, data: PlantData, x: np.ndarray, u: np.ndarray,
+                out: np.ndarray | None = None) -> np.ndarray:
+    """x' = f(x, u): one matrix product and one ABA call (module docstring)."""
+    L = model.layout
+    out, tau = affine_part(model, data, x, u, out)
+    out[L.v] = pin.aba(model.pin_model, data.pin_data, x[L.q], x[L.v], tau)
     return out
 
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from brahma.model.plant import PlantData, PlantModel, applied_input
+from brahma.model.plant import PlantData, PlantModel, affine_part, applied_input
 
 
 def _diagonal(M: np.ndarray, what: str) -> np.ndarray:
@@ -40,7 +40,6 @@ def implicit_derivatives(model: PlantModel, data: PlantData, x: np.ndarray, u: n
     so that the step v+ = v + h a, q+ = q + h v+ is implicit in the joint's own linear terms
     (`joint_linear_terms`) and explicit in everything else (used by "zoh_implicit")."""
     L = model.layout
-    n = L.n
     key = ("joint", h)
     cached = data.implicit.get(key)
     if cached is None:
@@ -49,14 +48,7 @@ def implicit_derivatives(model: PlantModel, data: PlantData, x: np.ndarray, u: n
         pm.armature = model.pin_model.armature + h * D + h * h * K
         cached = data.implicit[key] = (pm, pm.createData(), h * K, np.zeros(len(K)))
     pm, pd, hK, hKv = cached
-    xu, r = data.xu, data.r
-    xu[:n] = x
-    applied_input(model, u, out=xu[n:])
-    np.dot(model.W, xu, out=r)
-    if out is None:
-        out = np.empty(n)
-    out[:] = r[:n]
-    tau = r[n:]
+    out, tau = affine_part(model, data, x, u, out)
     np.multiply(hK, x[L.v], out=hKv)
     tau -= hKv
     out[L.v] = pin.aba(pm, pd, x[L.q], x[L.v], tau)
