@@ -147,6 +147,8 @@ def test_bad_messages_into_the_target_side_sensor_inbox_are_counted(device, reco
 
 
 def test_a_flood_of_garbage_does_not_stall_the_device_loop(device, record):
+    # the flood goes to the command inbox: its topic waits for room (the DAC topic drops under
+    # congestion, by design, so what arrives there cannot be counted against what was sent)
     sender = device.link
     n = 5000
     device.drive(2.0, 0.2)
@@ -154,19 +156,19 @@ def test_a_flood_of_garbage_does_not_stall_the_device_loop(device, record):
     t0 = time.monotonic()
     bad = BAD["bad crc"][0]
     for i in range(n):
-        sender.publish_raw(DAC_TOPIC, bad)
+        sender.publish_raw(COMMAND_TOPIC, bad)
         if i % 50 == 0:
             device.drive(2.0, 0.002)
     device.drive(2.0, 0.2)
     wall = time.monotonic() - t0
     after = device.quad.latest_sensors(0)
-    summary = device.stop()
-    assert received(summary, DAC_TOPIC)["errors"]["crc_mismatch"] == n
+    summary = device.stop()  # STOP on the same topic: it arrives after the flood
+    assert received(summary, COMMAND_TOPIC)["errors"]["crc_mismatch"] == n
     ticks = after.tick - before.tick  # the node's own 1 kHz periods over the flood
     assert ticks > 0.5 * (wall + 0.2) * 1e3
     assert summary["watchdog_trips"] == 0
-    record("load", f"flood of {n} corrupt frames into a running device node",
+    record("load", f"flood of {n} corrupt messages into a running device node",
            expected="all counted; the node's 1 kHz loop keeps up",
-           detection=f"{n} counted in {wall:.2f} s",
+           detection=f"{n} of {n} counted in {wall:.2f} s",
            data_lost=f"node periods skipped: {summary['loop']['skipped']}",
            state=f"running; {ticks} periods in {wall + 0.2:.2f} s", n=n)
