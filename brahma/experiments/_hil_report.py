@@ -200,6 +200,17 @@ def _lag_sources(out: ExperimentOutput, runs: dict[str, Any]) -> None:
                "(4) = (2) + (3)", "(5) read after tick", "(6) DAC link", "(7) used delay",
                "(8) device motion lag", "(9) = (7) + (8)", "(10) held motor lag",
                "(11) θ5 lag"], rows)
+    off = [(label, r) for label, r in dev.items()
+           if r["used_sample_delay_plus_device_motion_lag_ms"] is not None
+           and abs(r["used_sample_delay_plus_device_motion_lag_ms"]
+                   - r["held_motor_angle_lag_ms"]) > 0.3]
+    if off:
+        out.text("The predictions use mean delays. Where (9) and (10) part by more than 0.3 ms ("
+                 + "; ".join(f"{label}: sample age p99 {r['sample_age_at_read_ms']['p99']:.2g} ms"
+                             for label, r in off)
+                 + "), the delays were far from steady (a stalled device loop or receiving "
+                 "thread on this shared machine), and a mean delay no longer stands for the "
+                 "shift that the cross-correlation finds in the moving parts of the signals.")
     sep, syn = runs[SEPARATE], runs[SYNCHRONOUS]
     text = [
         f"Synchronous scheduling: the simulation used the device's sample of its own tick at "
@@ -320,3 +331,20 @@ def thesis(out: ExperimentOutput, metrics: dict[str, Any]) -> None:
     ]
     out.text("## The thesis's statements beside this reproduction")
     out.table(["", "thesis", "here"], rows)
+
+
+def limits(out: ExperimentOutput) -> None:
+    out.text(
+        "## Limits\n\n"
+        "- The \"physical\" motor is the device node's model, not a motor: H2's agreement and "
+        "H4's lags are those of a stand-in whose differences from the plant were chosen "
+        "(`brahma.hil.device_model` unit bench-1), not measured on the thesis's RE 25.\n"
+        "- The target is a Python executive on a shared 2-core machine without a real-time "
+        "kernel; the separate-task numbers (thread race, sample ages) change from run to run "
+        "and are reported, not asserted. The synchronous numbers do not: the lockstep runs "
+        "are deterministic.\n"
+        "- The thesis gives neither its test signals (Fig. 5.22) nor numbers for its lags; the "
+        "comparison is with its qualitative statements only.\n"
+        "- H3/H4 run the controller in the target process (the thesis's target ran plant and "
+        "controller on one board too); the rig's separate controller node is not used here.")
+

@@ -62,4 +62,5 @@ def run(out: ExperimentOutput, config: HilConfig | None = None) -> None:
     out.metrics["thesis"] = rep.THESIS
     rep.h3_h4(out, h34)
     rep.thesis(out, out.metrics)
+    rep.limits(out)
     progress("done")
