@@ -4,7 +4,6 @@ nonlinear vs linear agreement for small steps, and the voltage limit when it is 
 from __future__ import annotations
 
 import csv
-import json
 import re
 
 import numpy as np
@@ -26,7 +25,6 @@ from brahma.experiments._control_setup import (
     build_setup,
 )
 from brahma.experiments._control_sim import simulate_bdf, simulate_discrete, simulate_linear
-from brahma.experiments.output import ExperimentOutput
 from brahma.host.commands.reproduce import chapters
 
 R = np.array(STEP_EQ_4_17)
@@ -38,11 +36,8 @@ def setup():
 
 
 @pytest.fixture(scope="module")
-def result(tmp_path_factory):
-    out = ExperimentOutput(tmp_path_factory.mktemp("repro"), "control")
-    exp.run(out)
-    where = out.finish()
-    return where, json.loads((where / "metrics.json").read_text())
+def result(reproduce):
+    return reproduce("control", exp.run)
 
 
 def _read_csv(path):

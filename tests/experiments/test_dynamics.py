@@ -2,24 +2,18 @@
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pytest
 
 from brahma.experiments import dynamics as exp
-from brahma.experiments.output import ExperimentOutput
 from brahma.host.commands.reproduce import chapters
 from brahma.model import lagrange as lg
 from brahma.model.params import load_hand
 
 
 @pytest.fixture(scope="module")
-def result(tmp_path_factory):
-    out = ExperimentOutput(tmp_path_factory.mktemp("repro"), "dynamics")
-    exp.run(out)
-    where = out.finish()
-    return where, json.loads((where / "metrics.json").read_text())
+def result(reproduce):
+    return reproduce("dynamics", exp.run)
 
 
 def test_the_cli_finds_the_chapter():

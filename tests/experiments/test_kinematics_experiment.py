@@ -4,7 +4,6 @@ forward kinematics (Pinocchio on the exported URDF)."""
 from __future__ import annotations
 
 import csv
-import json
 
 import numpy as np
 import pinocchio as pin
@@ -12,7 +11,6 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from brahma.experiments import kinematics as exp
-from brahma.experiments.output import ExperimentOutput
 from brahma.model import kinematics as kin
 from brahma.model.ik import limits
 from brahma.model.multibody import build_model
@@ -23,12 +21,8 @@ FINGER = HAND.fingers["IV"]
 
 
 @pytest.fixture(scope="module")
-def result(tmp_path_factory):
-    out = ExperimentOutput(tmp_path_factory.mktemp("reproduce"), "kinematics")
-    exp.run(out)
-    d = out.finish()
-    metrics = json.loads((d / "metrics.json").read_text())
-    return d, metrics
+def result(reproduce):
+    return reproduce("kinematics", exp.run)
 
 
 def _csv(path) -> dict[str, np.ndarray]:
