@@ -1,0 +1,532 @@
+"""The rig launcher: every node of a rig as a separate process on loopback (spec §0, §8;
+docs/rig.md).
+
+    plan = plan_rig(load_rig("classical"), run_dir, LaunchOptions(token="s3cret"))
+    with Launcher(plan) as rig:          # starts, waits for READY, stops everything at the end
+        rig.start_run()                  # START through External Mode
+        outcome = rig.supervise()        # until the target ends, a node dies or Ctrl-C
+    outcome.exit_codes                   # per process: exit code (negative: killed by signal)
+
+Processes (one per rig node; a device node serving several joints is one `brahma device`
+process per joint, like the axes of a multi-axis drive):
+    target      python -m brahma.hil.rig_target     listens on its endpoint; External Mode on it
+    controller  brahma controller                   connects to the target
+    device      brahma device --channel K           connects to the target (channel K = the
+                                                    joint's DAC channel)
+    host        brahma dashboard                    HTTP on the host node's endpoint port
+                                                    (not started when headless)
+Endpoints "tcp/127.0.0.1:auto" get a free port at launch (`resolve_endpoints`). Node ids:
+target 1, controller 2, device 16 + channel (`node_ids`).
+
+Start: every process but the host at once; READY is a JSON line {"ready": true, ...} on the
+process's stdout (the target's comes once the controller node and every device answered, so
+it names a node that did not come up); then the dashboard. A node that exits or misses the
+deadline fails the start with its name, exit status and stderr tail (`LaunchError`).
+Stop (end of run, a dead target, Ctrl-C, an error): SIGINT to the target, then to the other
+nodes (they get a grace period to end by themselves first when the target is gone), then
+SIGTERM, then SIGKILL. Children run in their own sessions, so a Ctrl-C reaches the launcher
+only and the order holds. Every process's stdout and stderr are in the run directory
+(`<name>.out`, `<name>.err`).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+from brahma.errors import BrahmaError, ConfigError
+from brahma.hil.rig import Rig
+
+TARGET_ID, CONTROLLER_ID, DEVICE_ID_BASE = 1, 2, 16
+DAC_CHANNELS = 16  # one IP220: the device channels are the first board's
+
+
+class LaunchError(BrahmaError):
+    """A node did not come up, or the rig could not be started."""
+
+
+@dataclass(frozen=True)
+class LaunchOptions:
+    """What the processes are asked to do (`brahma run`'s options)."""
+
+    token: str
+    duration_s: float | None = 10.0
+    headless: bool = True
+    degrade: bool = False
+    realtime: bool = True  # False: as fast as possible (rigs without device nodes only)
+    rt: bool = True  # real-time settings (SCHED_FIFO, mlockall) for target and controller
+    sync_wait_s: float = 0.0
+    status_every_s: float = 2.0
+    ready_timeout_s: float = 60.0
+    grace_s: float = 5.0
+    device_mode: str = "free"
+    device_idle_timeout_s: float = 5.0
+    params: Path | None = None
+    hand: Path | None = None
+    trace: bool = False
+    extra: dict[str, tuple[str, ...]] = field(default_factory=dict)  # name -> extra args
+
+
+@dataclass(frozen=True)
+class ProcessSpec:
+    """One process of the rig: its name (files, messages), rig node, role, node id, the
+    endpoint it listens on and the command line."""
+
+    name: str
+    node: str
+    role: str
+    node_id: int | None
+    endpoint: str
+    argv: tuple[str, ...]
+    channel: int | None = None
+    joint: str | None = None
+
+
+@dataclass(frozen=True)
+class RigPlan:
+    rig: Rig
+    run_dir: Path
+    options: LaunchOptions
+    endpoints: dict[str, str]  # node -> resolved endpoint
+    processes: tuple[ProcessSpec, ...]
+
+    def process(self, name: str) -> ProcessSpec:
+        for p in self.processes:
+            if p.name == name:
+                return p
+        raise KeyError(f"no process {name!r}; processes: {[p.name for p in self.processes]}")
+
+    @property
+    def target(self) -> ProcessSpec:
+        return next(p for p in self.processes if p.role == "target")
+
+    @property
+    def dashboard_url(self) -> str | None:
+        host = [p for p in self.processes if p.role == "host"]
+        if not host:
+            return None
+        return f"http://127.0.0.1:{port_of(host[0].endpoint)}/?token={self.options.token}"
+
+
+# ----------------------------------------------------------------------------- wiring
+
+def device_channels(rig: Rig) -> dict[str, int]:
+    """Physical joint -> device channel: its DAC channel, the joint's index in the rig."""
+    out = {}
+    for j in rig.physical_joints():
+        k = rig.joint_names.index(j)
+        if k >= DAC_CHANNELS:
+            raise ConfigError(f"joint {j} (channel {k}) is on a second IP220; device nodes serve "
+                              f"the first board's channels 0..{DAC_CHANNELS - 1} only")
+        out[j] = k
+    return out
+
+
+def node_ids(rig: Rig) -> dict[str, int]:
+    """Link node id of each process name (target, controller node, one per device joint)."""
+    ids = {target_name(rig): TARGET_ID}
+    if rig.controller != target_name(rig):
+        ids[rig.controller] = CONTROLLER_ID
+    for joint, channel in device_channels(rig).items():
+        ids[device_process_name(rig, joint)] = DEVICE_ID_BASE + channel
+    return ids
+
+
+def target_name(rig: Rig) -> str:
+    return rig.nodes_of("target")[0].name
+
+
+def device_process_name(rig: Rig, joint: str) -> str:
+    node = rig.provider(joint)
+    served = [j for j in rig.physical_joints() if rig.provider(j) == node]
+    return node if len(served) == 1 else f"{node}.{joint}"
+
+
+def port_of(endpoint: str) -> int:
+    return int(endpoint.rsplit(":", 1)[1])
+
+
+def free_port(host: str = "127.0.0.1") -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+
+
+def resolve_endpoints(rig: Rig, extra: int = 0) -> tuple[dict[str, str], list[str]]:
+    """Each node's endpoint with "auto" replaced by a free port (distinct from each other and
+    from the fixed ones), and `extra` more free endpoints on the target's host."""
+    taken = {port_of(n.endpoint) for n in rig.nodes.values() if not n.endpoint.endswith(":auto")}
+    out: dict[str, str] = {}
+
+    def fresh(host: str) -> str:
+        while True:
+            p = free_port(host if host[0].isdigit() else "127.0.0.1")
+            if p not in taken:
+                taken.add(p)
+                return f"tcp/{host}:{p}"
+
+    for node in rig.nodes.values():
+        host = node.endpoint[len("tcp/"):].rsplit(":", 1)[0]
+        out[node.name] = fresh(host) if node.endpoint.endswith(":auto") else node.endpoint
+    host = out[target_name(rig)][len("tcp/"):].rsplit(":", 1)[0]
+    return out, [fresh(host) for _ in range(extra)]
+
+
+def plan_rig(rig: Rig, run_dir: Path, options: LaunchOptions) -> RigPlan:
+    """The processes of `rig` with their command lines (module docstring)."""
+    if not options.realtime and rig.physical_joints():
+        raise ConfigError(f"rig {rig.name}: as fast as possible needs a rig without device "
+                          "nodes (a device runs on its own clock)")
+    devices = device_channels(rig)
+    extra = len(devices) - len({rig.provider(j) for j in devices})  # 2nd.. joint of a node
+    endpoints, spare = resolve_endpoints(rig, extra)
+    ids = node_ids(rig)
+    rig_arg = str(rig.path) if rig.path is not None else rig.name
+    py = (sys.executable, "-m")
+    tname = target_name(rig)
+    target_ep = endpoints[tname]
+    o = options
+    procs: list[ProcessSpec] = []
+    targs = [*py, "brahma.hil.rig_target", "--rig", rig_arg, "--token", o.token,
+             "--listen", target_ep, "--log", str(run_dir / "target.mcap"),
+             "--status-every", f"{o.status_every_s:g}", "--ready-timeout-s",
+             f"{o.ready_timeout_s:g}", "--sync-wait-s", f"{o.sync_wait_s:g}",
+             "--device-mode", o.device_mode]
+    targs += ["--duration", f"{o.duration_s:g}"] if o.duration_s else []
+    targs += ["--degrade"] if o.degrade else []
+    targs += [] if o.rt else ["--no-rt"]
+    targs += [] if o.realtime else ["--afap"]
+    targs += ["--trace", str(run_dir / "trace.json")] if o.trace else []
+    targs += ["--params", str(o.params)] if o.params else []
+    targs += ["--hand", str(o.hand)] if o.hand else []
+    procs.append(ProcessSpec(tname, tname, "target", TARGET_ID, target_ep,
+                             (*targs, *o.extra.get(tname, ()))))
+    cli = (*py, "brahma.host.cli")
+    if rig.controller != tname:
+        c = rig.controller
+        cargs = [*cli, "controller", "--rig", rig_arg, "--node-id", str(ids[c]),
+                 "--target-node", str(TARGET_ID), "--listen", endpoints[c], "--connect",
+                 target_ep, "--log", str(run_dir / "controller.mcap")]
+        cargs += ["--hand", str(o.hand)] if o.hand else []
+        cargs += [] if o.rt else ["--no-rt"]
+        procs.append(ProcessSpec(c, c, "controller", ids[c], endpoints[c],
+                                 (*cargs, *o.extra.get(c, ()))))
+    used_node_ep: set[str] = set()
+    for joint, channel in devices.items():
+        name = device_process_name(rig, joint)
+        node = rig.provider(joint)
+        ep = endpoints[node] if node not in used_node_ep else spare.pop()
+        used_node_ep.add(node)
+        finger, _, theta = joint.partition("_")
+        dargs = [*cli, "device", "--node-id", str(ids[name]), "--rig", rig.name, "--channel",
+                 str(channel), "--listen", ep, "--connect", target_ep, "--mode", o.device_mode,
+                 "--finger", finger, "--joint", theta, "--seed", str(channel),
+                 "--idle-timeout-s", f"{o.device_idle_timeout_s:g}"]
+        dargs += ["--params", str(o.hand)] if o.hand else []
+        procs.append(ProcessSpec(name, node, "device", ids[name], ep,
+                                 (*dargs, *o.extra.get(name, ())), channel, joint))
+    if not o.headless:
+        for host in rig.nodes_of("host"):
+            hargs = [*cli, "dashboard", "--connect", target_ep, "--rig", rig.name, "--token",
+                     o.token, "--port", str(port_of(endpoints[host.name]))]
+            procs.append(ProcessSpec(host.name, host.name, "host", None,
+                                     endpoints[host.name], (*hargs,
+                                                            *o.extra.get(host.name, ()))))
+    return RigPlan(rig, Path(run_dir), options, endpoints, tuple(procs))
+
+
+# ----------------------------------------------------------------------------- processes
+
+def describe_exit(code: int | None) -> str:
+    if code is None:
+        return "running"
+    if code < 0:
+        try:
+            return f"killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return f"exit code {code}"
+
+
+class NodeProcess:
+    """One child process: stdout teed to `<name>.out` (its JSON lines collected), stderr in
+    `<name>.err`, in its own session."""
+
+    def __init__(self, spec: ProcessSpec, run_dir: Path, env: dict[str, str] | None = None) -> None:
+        self.spec = spec
+        self.out_path = run_dir / f"{spec.name}.out"
+        self.err_path = run_dir / f"{spec.name}.err"
+        self._err = self.err_path.open("w")
+        self.proc = subprocess.Popen(spec.argv, stdin=subprocess.DEVNULL,
+                                     stdout=subprocess.PIPE, stderr=self._err, text=True,
+                                     start_new_session=True, env=env)
+        self.pid = self.proc.pid
+        self.messages: list[dict[str, Any]] = []  # JSON objects printed on stdout
+        self._ready = threading.Event()
+        self._reader = threading.Thread(target=self._read, name=f"read:{spec.name}",
+                                        daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        with self.out_path.open("w") as out:
+            for line in self.proc.stdout:
+                out.write(line)
+                out.flush()
+                try:
+                    obj = json.loads(line)
+                except json.JSONDecodeError:
+                    continue
+                if isinstance(obj, dict):
+                    self.messages.append(obj)
+                    if "ready" in obj:
+                        self._ready.set()
+        self._ready.set()
+
+    @property
+    def ready_message(self) -> dict[str, Any] | None:
+        return next((m for m in self.messages if "ready" in m), None)
+
+    @property
+    def last_message(self) -> dict[str, Any] | None:
+        """The last JSON object it printed (a node's summary at its end)."""
+        return self.messages[-1] if self.messages else None
+
+    def wait_ready(self, deadline: float) -> dict[str, Any]:
+        """Its READY message; LaunchError (name, status, stderr tail) if it fails or is late."""
+        while not self._ready.wait(0.05):
+            if time.monotonic() > deadline:
+                raise LaunchError(self.failure("did not report READY in time"))
+        msg = self.ready_message
+        if msg is None or msg.get("ready") is not True:
+            if msg is None:
+                self.proc.wait(5.0)
+            why = (msg or {}).get("error") or "exited before READY"
+            raise LaunchError(self.failure(why))
+        return msg
+
+    def failure(self, why: str) -> str:
+        return (f"node {self.spec.name!r} ({self.spec.role}, pid {self.pid}) {why}; "
+                f"{describe_exit(self.proc.poll())}; stderr tail:\n{self.stderr_tail()}")
+
+    def stderr_tail(self, lines: int = 15) -> str:
+        self._err.flush()
+        try:
+            text = self.err_path.read_text(errors="replace")
+        except OSError:
+            return ""
+        return "\n".join(text.splitlines()[-lines:])
+
+    @property
+    def returncode(self) -> int | None:
+        return self.proc.poll()
+
+    def signal(self, sig: int) -> None:
+        if self.proc.poll() is None:
+            try:
+                os.kill(self.pid, sig)
+            except ProcessLookupError:
+                pass
+
+    def wait(self, timeout_s: float) -> int | None:
+        try:
+            return self.proc.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            return None
+
+    def stop(self, grace_s: float) -> int:
+        """SIGINT, then SIGTERM, then SIGKILL, `grace_s` apart; the exit code."""
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+            if self.proc.poll() is not None:
+                break
+            self.signal(sig)
+            if self.wait(grace_s) is not None:
+                break
+        code = self.proc.wait()
+        self._reader.join(5.0)
+        self._err.close()
+        return code
+
+
+@dataclass
+class Outcome:
+    """How the run ended: per process its exit code and last JSON message, and what the
+    supervisor saw (dead nodes, the reason the run ended)."""
+
+    exit_codes: dict[str, int]
+    messages: dict[str, dict[str, Any] | None]
+    events: list[str]
+    reason: str
+    interrupted: bool = False
+
+    @property
+    def target_summary(self) -> dict[str, Any] | None:
+        return self.messages.get("target")
+
+
+class Launcher:
+    """Starts, supervises and stops the processes of a `RigPlan` (module docstring)."""
+
+    def __init__(self, plan: RigPlan, out: TextIO | None = None,
+                 progress: Callable[[Launcher], None] | None = None,
+                 progress_every_s: float = 1.0) -> None:
+        self.plan = plan
+        self.out = out or sys.stderr
+        self.progress, self.progress_every_s = progress, progress_every_s
+        self.nodes: dict[str, NodeProcess] = {}
+        self.events: list[str] = []
+        self._stopped = False
+        self.client = None  # ExternalModeClient once started
+
+    # ---- start
+    def start(self) -> None:
+        """Start every node and wait for READY (LaunchError with the culprit otherwise)."""
+        plan = self.plan
+        plan.run_dir.mkdir(parents=True, exist_ok=True)
+        (plan.run_dir / "plan.json").write_text(json.dumps(self.describe(), indent=2))
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        try:
+            deadline = time.monotonic() + plan.options.ready_timeout_s
+            rest = [p for p in plan.processes if p.role not in ("target", "host")]
+            for spec in [plan.target, *rest]:
+                self.nodes[spec.name] = NodeProcess(spec, plan.run_dir, env)
+            # the others first: the target's READY says that it reached every one of them
+            for spec in [*rest, plan.target]:
+                try:
+                    self.nodes[spec.name].wait_ready(deadline)
+                except LaunchError as e:
+                    raise self._culprit(spec.name, e) from None
+            for spec in (p for p in plan.processes if p.role == "host"):
+                self.nodes[spec.name] = NodeProcess(spec, plan.run_dir, env)
+                self.nodes[spec.name].wait_ready(deadline)
+        except BaseException:
+            self.stop()
+            raise
+
+    def _culprit(self, name: str, error: LaunchError) -> LaunchError:
+        """A target that failed naming a node that is missing: blame that node."""
+        ready = self.nodes[name].ready_message or {}
+        missing = ready.get("missing") or []
+        if name == self.plan.target.name and missing:
+            who = [self.nodes[n] for n in missing if n in self.nodes]
+            tails = "\n".join(f"--- {n.spec.name} ({describe_exit(n.returncode)}):\n"
+                              f"{n.stderr_tail()}" for n in who)
+            return LaunchError(f"node(s) {missing} did not come up: the target says: "
+                               f"{ready.get('error')}\n{tails}")
+        return error
+
+    def describe(self) -> dict[str, Any]:
+        p = self.plan
+        return {"rig": p.rig.name, "endpoints": p.endpoints,
+                "processes": [{"name": s.name, "node": s.node, "role": s.role,
+                               "node_id": s.node_id, "endpoint": s.endpoint,
+                               "channel": s.channel, "joint": s.joint, "argv": list(s.argv)}
+                              for s in p.processes]}
+
+    def connect_client(self, timeout_s: float = 10.0) -> Any:
+        """The launcher's External Mode client of the target (start, status)."""
+        from brahma.host.client import ExternalModeClient
+        if self.client is None:
+            self.client = ExternalModeClient.connect(self.plan.target.endpoint,
+                                                     self.plan.options.token,
+                                                     rig=self.plan.rig.name,
+                                                     timeout_s=timeout_s)
+        return self.client
+
+    def start_run(self) -> int:
+        """START the target's run through External Mode; the tick it acked."""
+        return self.connect_client().start().tick
+
+    # ---- supervise
+    def supervise(self, deadline_s: float | None = None) -> Outcome:
+        """Until the target ends (or `deadline_s` passes, or Ctrl-C): then stop the rest."""
+        target = self.nodes[self.plan.target.name]
+        dead: set[str] = set()
+        interrupted = False
+        reason = "target ended"
+        limit = None if deadline_s is None else time.monotonic() + deadline_s
+        next_progress = time.monotonic() + self.progress_every_s
+        try:
+            while target.returncode is None:
+                for name, node in self.nodes.items():
+                    code = node.returncode
+                    if code is not None and name not in dead:
+                        dead.add(name)
+                        self._event(f"node {name!r} ({node.spec.role}) ended: "
+                                    f"{describe_exit(code)}")
+                if limit is not None and time.monotonic() > limit:
+                    reason = f"supervision deadline of {deadline_s} s passed"
+                    break
+                if self.progress is not None and time.monotonic() >= next_progress:
+                    next_progress += self.progress_every_s
+                    try:
+                        self.progress(self)
+                    except Exception as e:  # progress is informative only
+                        self._event(f"progress: {type(e).__name__}: {e}")
+                time.sleep(0.05)
+        except KeyboardInterrupt:
+            interrupted = True
+            reason = "interrupted (Ctrl-C)"
+            self._event("Ctrl-C: stopping the rig (target first)")
+        if target.returncode is not None and target.spec.name not in dead:
+            self._event(f"node {target.spec.name!r} (target) ended: "
+                        f"{describe_exit(target.returncode)}")
+        codes = self.stop(wait_for_others=not interrupted and target.returncode is not None)
+        messages = {n: p.last_message for n, p in self.nodes.items()}
+        return Outcome(codes, messages, list(self.events), reason, interrupted)
+
+    def _event(self, text: str) -> None:
+        self.events.append(text)
+        print(f"[run] {text}", file=self.out, flush=True)
+
+    # ---- stop
+    def stop(self, wait_for_others: bool = False) -> dict[str, int]:
+        """Stop every process (module docstring); their exit codes. Idempotent."""
+        grace = self.plan.options.grace_s
+        if self.client is not None:
+            try:
+                self.client.close()
+            except Exception:
+                pass
+            self.client = None
+        codes: dict[str, int] = {}
+        tname = self.plan.target.name
+        if tname in self.nodes:
+            codes[tname] = self.nodes[tname].stop(grace)
+        others = [n for n in self.nodes.values() if n.spec.name != tname]
+        if wait_for_others:  # nodes notice the target's end by themselves (STOP, timeouts)
+            end = time.monotonic() + grace
+            for n in others:
+                if n.spec.role != "host":
+                    n.wait(max(0.0, end - time.monotonic()))
+        for n in others:
+            codes[n.spec.name] = n.stop(grace)
+        self._stopped = True
+        return codes
+
+    def __enter__(self) -> Launcher:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if not self._stopped:
+            self.stop()
+
+
+def kill_process(node: NodeProcess, sig: int = signal.SIGKILL) -> None:
+    """Send `sig` to one node's process (for fault tests: `kill -9` of a real node)."""
+    node.signal(sig)
+
+
+def summarize_codes(outcome: Outcome, specs: Sequence[ProcessSpec]) -> list[str]:
+    return [f"{s.name:<20} {s.role:<10} {describe_exit(outcome.exit_codes.get(s.name))}"
+            for s in specs]

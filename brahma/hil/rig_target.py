@@ -1,0 +1,453 @@
+"""The target process of a rig (spec §0, §6; docs/rig.md): `brahma.hil.target.Target` wired to
+the rig's other nodes over the link, with External Mode on the same link.
+
+    rt = RigTarget(load_rig("classical"), RigTargetOptions(listen="tcp/127.0.0.1:7447",
+                   token="s3cret", target=TargetOptions(log_path=Path("target.mcap"))))
+    rt.connect()            # the controller node and every device answered (or NodeMissingError)
+    rt.start(duration_s=10)
+    result = rt.wait()
+    rt.close()              # STOP to every node, External Mode and the link closed
+
+What the rig changes in the target:
+- controller on a controller node: `remote_io.RemoteController` replaces the in-process
+  controller task (counts out, DAC codes in, the watchdog, the parameter relay);
+- physical joints: `remote_io.RigBoardSet` sends their DAC codes to the device nodes and reads
+  their counters, and `remote_io.HybridCoupling` moves the simulated finger with them;
+- External Mode's run control is `brahma.hil.target_external.TargetControl` (E-stop: 0 V from
+  the next controller step, relayed to the controller node as ESTOP; RESET then START re-arm
+  it, the node's servo reset). A target runs once.
+
+Run as a process (what the launcher starts):
+    python -m brahma.hil.rig_target --rig classical --listen tcp/127.0.0.1:7447 --token T \\
+        --duration 10 --log target.mcap
+It prints {"ready": true, ...} on stdout once every node answered ({"ready": false, "error",
+"missing": [nodes]} and exit 2 if not), runs at once, sends STOP to the nodes at the end,
+prints its summary as one JSON line and exits 0 (completed or stopped) or 1 (fault: the
+watchdog, a stale device stream, ...). SIGINT/SIGTERM, or the launcher's death, stop it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, TextIO
+
+from brahma.errors import BrahmaError, ConfigError, UsageError
+from brahma.hil.external import ExternalModeServer, RunControlError
+from brahma.hil.launcher import TARGET_ID, device_channels, device_process_name, node_ids
+from brahma.hil.link import Link
+from brahma.hil.remote_io import (
+    PARAMS_TOPIC,
+    REMOTE_TAPS,
+    SENSORS_TOPIC,
+    ControllerCode,
+    HybridCoupling,
+    RemoteController,
+    RigBoardSet,
+    controller_link_report,
+)
+from brahma.hil.rig import Rig, load_rig
+from brahma.hil.scenario import Scenario
+from brahma.hil.schema import BROADCAST, AckStatus, Command, CommandCode, ParamWrite
+from brahma.hil.target import Target, TargetOptions, TargetResult
+from brahma.hil.target_external import TargetControl
+from brahma.hil.target_params import ParamsFile, load_params_file, param_specs
+from brahma.io.device_board import COMMAND_TOPIC, DeviceLinkError
+from brahma.io.encoder import EncoderModel
+from brahma.model.params import HandModel, load_hand
+from brahma.rt import OverrunPolicy, RtSettings, RunStatus
+from brahma.rt.rtsetup import apply_thread, restore_thread
+
+
+class NodeMissingError(BrahmaError):
+    """A node of the rig did not answer; `missing` names it (them)."""
+
+    def __init__(self, missing: Sequence[str], message: str) -> None:
+        super().__init__(message)
+        self.missing = list(missing)
+
+
+@dataclass(frozen=True)
+class RigTargetOptions:
+    """listen: the target's endpoint (the rig's target node). policy: after the watchdog fired,
+    "stop" the run (default) or "degrade" (0 V until commands return). sync_wait_s: how long a
+    controller tick waits for its command (0: none, commands act from the tick after they
+    arrive; docs/rig.md). first_command_s: the watchdog's start allowance."""
+
+    listen: str
+    token: str
+    policy: str = "stop"
+    sync_wait_s: float = 0.0
+    device_mode: str = "free"
+    stale_after: int = 20
+    first_command_s: float = 2.0
+    ready_timeout_s: float = 30.0
+    link_priority: int | None = 50  # SCHED_FIFO of the link's threads when rt is requested
+    target: TargetOptions = field(default_factory=TargetOptions)
+
+
+def scenario_for(rig: Rig, **choices: Any) -> Scenario:
+    """The target's scenario for `rig` (fingers, coupling, rates; other choices by keyword)."""
+    return Scenario(fingers=",".join(rig.fingers), coupling=rig.coupling,
+                    base_rate_hz=float(rig.base_hz), controller_divisor=rig.controller_divisor,
+                    **choices)
+
+
+class RigTarget:
+    """The target of a rig, its link and External Mode (module docstring)."""
+
+    def __init__(self, rig: Rig, options: RigTargetOptions, *, hand: HandModel | None = None,
+                 params_file: ParamsFile | None = None, scenario: Scenario | None = None,
+                 out: TextIO | None = None) -> None:
+        self.rig, self.options = rig, options
+        self.out = out or sys.stderr
+        self.ids = node_ids(rig)
+        self.remote = rig.controller != rig.nodes_of("target")[0].name
+        opt = options.target
+        if not opt.realtime and self.remote and options.sync_wait_s <= 0:
+            options = replace(options, sync_wait_s=0.5)  # lockstep: as fast as the answers
+            self.options = options
+        hand = hand or load_hand()
+        scenario = scenario or scenario_for(rig)
+        # the link's threads (Zenoh's, and one per subscription) are made below: at SCHED_FIFO
+        # link_priority they are not kept waiting by the log threads (at 1) on a busy machine
+        self.link_fifo, restore = None, None
+        if opt.rt.fifo_priority is not None and options.link_priority is not None:
+            thread_rt, restore = apply_thread(RtSettings.none(), options.link_priority)
+            self.link_fifo = thread_rt.sched_fifo
+        try:
+            self.link = Link.open(TARGET_ID, rig=rig.name, listen=[options.listen])
+        except BaseException:
+            if restore is not None:
+                restore_thread(restore)
+            raise
+        try:
+            joints = rig.joint_names
+            self.devices = {j: c for j, c in device_channels(rig).items()}
+            encoder = EncoderModel.from_actuator(hand.actuator)
+            self.boards = RigBoardSet(len(joints), encoder, link=self.link,
+                                      devices={joints.index(j): c
+                                               for j, c in self.devices.items()},
+                                      device_mode=options.device_mode,
+                                      stale_after=options.stale_after,
+                                      activate_timeout_s=options.ready_timeout_s)
+            self.rc: RemoteController | None = None
+            factory = self._remote_controller if self.remote else None
+            self.control = TargetControl()
+            self.target = Target(scenario, opt, hand=hand, params_file=params_file,
+                                 out=self.out, boards=self.boards, controller=factory,
+                                 task_wrapper=self.control.wrap)
+            if list(self.target.joint_names) != joints:
+                raise ConfigError(f"rig {rig.name}: joints {joints} but the plant has "
+                                  f"{list(self.target.joint_names)}")
+            ex = self.target.executive
+            if self.devices:
+                self.coupling = HybridCoupling(self.boards, self.target.plant,
+                                               self.target.plant_task.state,
+                                               scenario.base_period_s,
+                                               window=rig.controller_divisor)
+                ex.add_boundary_hook(self.coupling)
+            if self.rc is not None:
+                ex.add_boundary_hook(self.rc.hook)
+            ex.add_safe_state(self._final_records)
+            self.controller_report: dict[str, Any] | None = None
+            self.controller_statuses: list[str] = []
+            self.device_statuses: list[str] = []
+            self._thread: threading.Thread | None = None
+            self._result: TargetResult | None = None
+            self._error: BaseException | None = None
+            self._lock = threading.Lock()
+            if restore is not None:  # the External Mode threads at the normal priority
+                restore_thread(restore)
+                restore = None
+            rates = self.control.signal_rates() | dict.fromkeys(REMOTE_TAPS,
+                                                                scenario.base_rate_hz)
+            self.server = ExternalModeServer(self.link, self.target.params, self.target.taps,
+                                             self.control, options.token,
+                                             base_rate_hz=scenario.base_rate_hz, rig=rig.name,
+                                             signal_rates=rates)
+            self.server.start()
+        except BaseException:
+            self.link.close()
+            raise
+        finally:
+            if restore is not None:
+                restore_thread(restore)
+
+    # ---- construction pieces
+    def _remote_controller(self, target: Target) -> RemoteController:
+        o = self.options
+        self.rc = RemoteController(
+            self.link, self.boards, target.params, target.taps, target.plant.encoder,
+            target.add_tap, controller_node=self.ids[self.rig.controller],
+            divisor=self.rig.controller_divisor, base_period_s=target.scenario.base_period_s,
+            watchdog_periods=self.rig.watchdog_periods, policy=o.policy,
+            sync_wait_s=o.sync_wait_s, first_command_s=o.first_command_s)
+        self.rc.log_event = self._log_event
+        return self.rc  # type: ignore[return-value]
+
+    def _log_event(self, event: dict[str, Any]) -> None:
+        print(f"[target] {event.get('text') or event}", file=self.out, flush=True)
+        writer = self.target.log_writer
+        if writer is not None:
+            writer.write_timing(event)
+
+    def _final_records(self, status: RunStatus) -> None:
+        """Safe-state hook (the log is still open): the link's figures into the log."""
+        writer = self.target.log_writer
+        if writer is not None:
+            writer.write_timing({"kind": "link", **self.link_summary()})
+
+    # ---- bringing the rig up
+    def connect(self) -> None:
+        """Wait for the controller node (parameters synced) and every device's first sample;
+        NodeMissingError names whoever did not answer within `ready_timeout_s`."""
+        deadline = time.monotonic() + self.options.ready_timeout_s
+        if self.remote:
+            self._connect_controller(deadline)
+        try:
+            self.boards.activate_devices()
+        except DeviceLinkError as e:
+            joints = self.rig.joint_names
+            missing = [device_process_name(self.rig, joints[j])
+                       for j in self.boards.silent_joints()]
+            raise NodeMissingError(missing, str(e)) from None
+
+    def _connect_controller(self, deadline: float) -> None:
+        name = self.rig.controller
+        node = self.ids[name]
+
+        def left() -> float:
+            return max(0.0, deadline - time.monotonic())
+
+        if not self.link.wait_for_node(node, left()):
+            raise NodeMissingError([name], f"controller node {name!r} (node {node}) did not "
+                                   f"answer a ping within {self.options.ready_timeout_s} s")
+        for topic in (SENSORS_TOPIC, PARAMS_TOPIC):
+            if not self.link.wait_for_subscribers(topic, left()):
+                raise NodeMissingError([name], f"controller node {name!r} has no subscriber "
+                                       f"on {topic!r}")
+        params, rc = self.target.params, self.rc
+        assert rc is not None
+        sent = {self.link.publish(PARAMS_TOPIC, ParamWrite(n, params.get(n)), tick=0).seq: n
+                for n in params.names()}
+        while sent and left() > 0:
+            msg = rc.acks.wait(min(0.2, left()))
+            if msg is None or msg.body.acked_seq not in sent:
+                continue
+            if msg.body.status != AckStatus.OK:
+                raise NodeMissingError([name], f"controller node {name!r} refused parameter "
+                                       f"{msg.body.name!r}: {msg.body.text}")
+            del sent[msg.body.acked_seq]
+        if sent:
+            raise NodeMissingError([name], f"controller node {name!r} did not acknowledge "
+                                   f"parameters {sorted(sent.values())}")
+        rc.skip_relayed()
+
+    # ---- running
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    @property
+    def started(self) -> bool:
+        return self._thread is not None
+
+    def start(self, duration_s: float | None = None) -> None:
+        """Start the run in a thread (once; `connect` first)."""
+        with self._lock:
+            if self._thread is not None:
+                raise RunControlError("this target has run already (a rig target runs once)")
+            self._thread = threading.Thread(target=self._run, args=(duration_s,),
+                                            name="rig target", daemon=True)
+            self._thread.start()
+
+    def _run(self, duration_s: float | None) -> None:
+        try:
+            self._result = self.control.run(duration_s)
+        except BaseException as e:
+            self._error = e
+
+    def stop(self) -> None:
+        self.target.request_stop()
+
+    def _tick(self) -> int:
+        return self.rc.tick if self.rc is not None else self.control.tick
+
+    # ---- while running
+    def poll_statuses(self) -> None:
+        """Collect the controller node's and the devices' status reports (print the others
+        than link reports on `out`)."""
+        if self.rc is not None:
+            for msg in self.rc.status.drain():
+                report = controller_link_report(msg)
+                if report is not None:
+                    self.controller_report = report
+                    continue
+                line = (f"controller node: {ControllerCode(msg.body.code).name}: "
+                        f"{msg.body.text}")
+                self.controller_statuses.append(line)
+                print(f"[target] {line}", file=self.out, flush=True)
+        for j, c in self.devices.items():
+            quad = self.boards.device_quads[self.rig.joint_names.index(j) // 4]
+            for msg in quad.statuses(self.rig.joint_names.index(j) % 4):
+                line = f"device channel {c}: {msg.body.text}"
+                self.device_statuses.append(line)
+                print(f"[target] {line}", file=self.out, flush=True)
+
+    def wait(self, timeout_s: float | None = None) -> TargetResult | None:
+        if self._thread is not None:
+            self._thread.join(timeout_s)
+        if self._error is not None:
+            raise self._error
+        return self._result
+
+    # ---- reports
+    def link_summary(self) -> dict[str, Any]:
+        self.poll_statuses()
+        out: dict[str, Any] = {"target": self.link.snapshot(),
+                               "controller": self.controller_report,
+                               "controller_statuses": self.controller_statuses[-50:],
+                               "device_statuses": self.device_statuses[-50:]}
+        if self.rc is not None:
+            out["remote"] = self.rc.summary()
+        return out
+
+    def summary(self) -> dict[str, Any]:
+        r = self._result
+        out: dict[str, Any] = {"rig": self.rig.name, "started": self.started}
+        if r is not None:
+            out |= {"status": r.run.status.value, "ok": r.ok, "ticks": r.run.ticks,
+                    "fault": None if r.run.fault is None else r.run.fault.message,
+                    "errors": r.errors, "log": str(r.log_path) if r.log_path else None,
+                    "log_samples": r.log_samples, "log_dropped": r.log_dropped,
+                    "final_max_abs_joint_error_rad":
+                        float(abs(r.final_joint_error).max()) if r.final_joint_error.size else 0}
+        if self._error is not None:
+            out["error"] = f"{type(self._error).__name__}: {self._error}"
+        out["link"] = self.link_summary()
+        return out
+
+    def close(self) -> None:
+        """STOP to every node, then External Mode and the link closed; idempotent."""
+        if self.link.closed:
+            return
+        try:
+            self.link.publish(COMMAND_TOPIC, Command(CommandCode.STOP, BROADCAST),
+                              tick=self._tick())
+            time.sleep(0.05)  # let it leave before the session closes
+        except Exception:
+            pass
+        self.server.close()
+        self.link.close()
+
+
+# ----------------------------------------------------------------------------- process
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m brahma.hil.rig_target",
+                                description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--rig", required=True, help="bundled rig name or rig TOML file")
+    p.add_argument("--listen", required=True, help="the target's endpoint tcp/HOST:PORT")
+    p.add_argument("--token", default=os.environ.get("BRAHMA_TOKEN"),
+                   help="External Mode token (default: env BRAHMA_TOKEN)")
+    p.add_argument("--duration", type=float, default=None, help="seconds (default: until "
+                   "STOP or a signal)")
+    p.add_argument("--log", type=Path, default=None)
+    p.add_argument("--trace", type=Path, default=None)
+    p.add_argument("--degrade", action="store_true",
+                   help="after the watchdog fired: 0 V until commands return (default: stop)")
+    p.add_argument("--sync-wait-s", type=float, default=0.0)
+    p.add_argument("--first-command-s", type=float, default=2.0)
+    p.add_argument("--device-mode", default="free")
+    p.add_argument("--stale-after", type=int, default=20)
+    p.add_argument("--no-rt", action="store_true")
+    p.add_argument("--afap", action="store_true")
+    p.add_argument("--link-priority", type=lambda v: None if v == "none" else int(v),
+                   default=50, help="SCHED_FIFO priority of the link's threads (or none)")
+    p.add_argument("--status-every", type=float, default=2.0)
+    p.add_argument("--ready-timeout-s", type=float, default=30.0)
+    p.add_argument("--params", type=Path, default=None)
+    p.add_argument("--hand", type=Path, default=None)
+    return p
+
+
+def build(args: argparse.Namespace) -> RigTarget:
+    if not args.token:
+        raise UsageError("--token (or env BRAHMA_TOKEN) is required")
+    if args.afap and args.duration is None:
+        raise UsageError("--afap needs --duration")
+    rig = load_rig(args.rig)
+    hand = load_hand(args.hand)
+    params_file = None
+    if args.params is not None:
+        params_file = load_params_file(args.params, param_specs(len(rig.joint_names)))
+    topt = TargetOptions(realtime=not args.afap,
+                         rt=RtSettings.none() if args.no_rt else RtSettings(),
+                         overrun=OverrunPolicy("catch_up"), log_path=args.log,
+                         trace_path=args.trace, status_every_s=args.status_every)
+    options = RigTargetOptions(listen=args.listen, token=args.token,
+                               policy="degrade" if args.degrade else "stop",
+                               sync_wait_s=args.sync_wait_s, device_mode=args.device_mode,
+                               stale_after=args.stale_after,
+                               first_command_s=args.first_command_s,
+                               ready_timeout_s=args.ready_timeout_s,
+                               link_priority=args.link_priority, target=topt)
+    return RigTarget(rig, options, hand=hand, params_file=params_file)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    sys.setswitchinterval(0.0005)  # the loop thread gets the GIL back quickly
+    stop = threading.Event()
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, lambda *_: stop.set())
+    parent = os.getppid()
+    try:
+        rt = build(args)
+    except (BrahmaError, OSError) as e:
+        print(json.dumps({"ready": False, "error": str(e)}), flush=True)
+        print(f"rig target: {e}", file=sys.stderr, flush=True)
+        return 2
+    try:
+        try:
+            rt.connect()
+        except NodeMissingError as e:
+            print(json.dumps({"ready": False, "error": str(e), "missing": e.missing}),
+                  flush=True)
+            print(f"rig target: {e}", file=sys.stderr, flush=True)
+            return 2
+        print(json.dumps({"ready": True, "rig": rt.rig.name, "listen": args.listen,
+                          "pid": os.getpid(), "joints": rt.rig.joint_names,
+                          "physical": sorted(rt.devices)}), flush=True)
+        rt.start(args.duration)
+        while not stop.wait(0.05):
+            rt.poll_statuses()
+            if not rt.running:
+                break
+            if os.getppid() != parent:
+                print("rig target: the launcher is gone; stopping", file=sys.stderr)
+                break
+        if rt.running:
+            rt.stop()
+        result = rt.wait()
+        if result is not None:
+            print(result.summary(), file=sys.stderr, flush=True)
+        summary = rt.summary()
+        print(json.dumps(summary, default=str), flush=True)
+        return 0 if result is None or result.ok else 1
+    finally:
+        rt.close()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

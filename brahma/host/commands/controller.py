@@ -1,0 +1,107 @@
+"""`brahma controller`: run a rig's controller node, the classical HIL's "control hardware"
+(spec §0, §7 H3; `brahma.hil.controller_node`), in this process."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from brahma.errors import ConfigError, UsageError
+
+_DESCRIPTION = """\
+Run the servo controller of a rig as its own node on the Zenoh link. Each controller period the
+target sends the quadrature counter readings of every channel (topic ctl/sensors); the node
+answers with the IP220 DAC codes for the same tick (ctl/dac), computed by the same ServoNode the
+target runs in process. Parameters (K, reference.*, output.enable) come from the target
+(ctl/param), which relays every change it makes, from External Mode or its schedule.
+
+It prints {"ready": true, ...} on standard output once a peer is connected, and a JSON summary
+at the end. STOP (topic command) or SIGINT/SIGTERM end it (exit 0); with no sensor frame for
+--target-timeout-s after the first it sends 0 V and exits 4 (target lost); with no frame and no
+command for --idle-timeout-s from the start it exits 3."""
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("controller", help="run a rig's controller node (classical HIL)",
+                       description=_DESCRIPTION,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--rig", default="classical",
+                   help="bundled rig name or rig TOML file (default classical): fingers, rates")
+    p.add_argument("--node-id", type=int, default=2, help="this node's id (default 2)")
+    p.add_argument("--target-node", type=int, default=1, help="the target's id (default 1)")
+    p.add_argument("--listen", action="append", default=[],
+                   help="endpoint to listen on, e.g. tcp/127.0.0.1:7448 (repeatable)")
+    p.add_argument("--connect", action="append", default=[],
+                   help="the target's endpoint, e.g. tcp/127.0.0.1:7447 (repeatable)")
+    p.add_argument("--log", type=Path, default=None, metavar="NODE.mcap",
+                   help="MCAP log of the node's own view (taps, parameters, summary)")
+    p.add_argument("--hand", type=Path, default=None, metavar="HAND.toml",
+                   help="hand parameter file (default: the built-in BRAHMA hand)")
+    p.add_argument("--eigs", default="nominal",
+                   help="eigenvalues of the initial gain design (the target sends its K)")
+    p.add_argument("--target-timeout-s", type=float, default=0.5,
+                   help="no sensor frame for this long after the first: target lost "
+                        "(default 0.5)")
+    p.add_argument("--idle-timeout-s", type=float, default=120.0,
+                   help="no frame and no command for this long from the start: exit 3 "
+                        "(default 120; 0: never)")
+    p.add_argument("--ready-timeout-s", type=float, default=60.0,
+                   help="seconds to wait for the target to connect (default 60)")
+    p.add_argument("--no-rt", action="store_true",
+                   help="no real-time settings (default: mlockall, gc freeze, and SCHED_FIFO "
+                        "for the link's threads, which run the controller)")
+    p.add_argument("--fifo-priority", type=int, default=70,
+                   help="SCHED_FIFO priority of the link's threads (default 70)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import sys
+
+    from brahma.hil.controller_node import ControllerConfig, ControllerNode, serve
+    from brahma.hil.gain import design_gain
+    from brahma.hil.rig import load_rig
+    from brahma.hil.rig_target import scenario_for
+    from brahma.hil.servo_node import ServoNode
+    from brahma.hil.target_params import default_values, param_specs
+    from brahma.io.encoder import EncoderModel
+    from brahma.model.params import load_hand
+    from brahma.rt import RtSettings
+    from brahma.rt.rtsetup import apply_process, apply_thread, restore_thread
+
+    if not args.listen and not args.connect:
+        raise UsageError("give at least one --listen or --connect endpoint")
+    rig = load_rig(args.rig)
+    try:
+        hand = load_hand(args.hand)
+        sc = scenario_for(rig, eigenvalues=args.eigs)
+        design = design_gain(hand, sc.fingers, sc.eigenvalues, sc.posture)
+        encoder = EncoderModel.from_actuator(hand.actuator)
+        servo = ServoNode(design.K, design.E, encoder, sc.controller_period_s)
+        joints = tuple(rig.joint_names)
+        config = ControllerConfig(node_id=args.node_id, target_node=args.target_node,
+                                  rig=rig.name, listen=tuple(args.listen),
+                                  connect=tuple(args.connect), base_rate_hz=sc.base_rate_hz,
+                                  target_timeout_s=args.target_timeout_s,
+                                  idle_timeout_s=args.idle_timeout_s)
+    except ConfigError as e:
+        raise UsageError(str(e)) from None
+    restore = None
+    if not args.no_rt:  # the link's threads, made while this one is SCHED_FIFO, inherit it
+        settings = RtSettings(fifo_priority=args.fifo_priority)
+        lock, freeze, _ = apply_process(settings)
+        thread_rt, restore = apply_thread(settings, args.fifo_priority)
+        print(f"brahma controller: real-time settings: SCHED_FIFO "
+              f"{'ok' if thread_rt.sched_fifo.ok else 'FAILED'} ({thread_rt.sched_fifo.detail}); "
+              f"mlockall {'ok' if lock.ok else 'FAILED'}; gc freeze "
+              f"{'ok' if freeze.ok else 'FAILED'}", file=sys.stderr, flush=True)
+    sys.setswitchinterval(0.0005)
+    node = ControllerNode(servo, param_specs(len(joints)),
+                          default_values(sc, joints, design.K), config, log_path=args.log,
+                          joint_names=joints)
+    if restore is not None:  # the log's threads (started by the node's run) at normal priority
+        restore_thread(restore)
+    print(f"brahma controller: node {args.node_id} for rig {rig.name} ({len(joints)} channels, "
+          f"Ts {sc.controller_period_s * 1e3:g} ms); listen {args.listen}, connect "
+          f"{args.connect}", file=sys.stderr, flush=True)
+    return serve(node, args.ready_timeout_s)
