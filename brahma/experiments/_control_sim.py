@@ -13,22 +13,19 @@ inertia and friction, η ε τm − η² ε (Dm q̈ + Bm q̇) (Eq. 3.6-3.7 at th
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from brahma.control.response import linear_response
 from brahma.control.servo import AntiWindup, ServoController
-from brahma.errors import BrahmaError
+from brahma.errors import ConfigError
 from brahma.experiments._control_setup import ControlSetup, Reference
 from brahma.model import actuators as act
 from brahma.model import plant as pl
 from brahma.sim.integrators import make_integrator
-from brahma.sim.scenario import BDF_ATOL, BDF_RTOL
-from brahma.sim.signals import TIME_TOL
+from brahma.sim.scenario import run_bdf
 
 
 @dataclass(frozen=True)
@@ -66,28 +63,24 @@ def _run(setup: ControlSetup, label: str, t, ref, q, v, a, u, command,
 
 
 class ClosedLoop:
-    """The plant and the continuous servo as one system s = [x; z], s' = f(t, s):
-    x' = f_plant(x, sat(K1 (x − x0) + K2 z)), z' = θ_ref(t) − E (x − x0) (Eq. 4.4-4.6)."""
+    """The plant and the continuous servo as one system with state s = [x; z] and input the
+    reference θ_ref: s' = f(t, s, θ_ref), x' = f_plant(x, sat(K1 (x − x0) + K2 z)),
+    z' = θ_ref − E (x − x0) (Eq. 4.4-4.6)."""
 
-    def __init__(self, setup: ControlSetup, eig_set: str, reference: Reference, *,
-                 u_max: float = np.inf, anti_windup: AntiWindup = "none") -> None:
+    def __init__(self, setup: ControlSetup, eig_set: str, *, u_max: float = np.inf,
+                 anti_windup: AntiWindup = "none") -> None:
         self.setup = setup
         self.plant = setup.plant_sat if np.isfinite(u_max) else setup.plant
         self.data = self.plant.create_data()
         self.ctrl = ServoController(setup.design(eig_set).K, setup.lin.model.E, u_max=u_max,
                                     anti_windup=anti_windup)
         self.work = self.ctrl.create_state()
-        self.reference = reference
         self.x0 = setup.lin.x0
         self.n = self.plant.n_states
         self.s0 = np.concatenate([self.x0, setup.z0[eig_set]])
-        self.segment = (-np.inf, np.inf)  # the reference is read strictly inside it
-
-    def reference_at(self, t: float) -> np.ndarray:
-        """θ_ref on the current segment's side of its end points (a step at a breakpoint
-        belongs to the segment it starts)."""
-        a, b = self.segment
-        return self.reference(min(max(t, a + TIME_TOL), b - TIME_TOL))[0]
+        m = self.ctrl.E.shape[0]
+        self._B_ref = np.vstack([np.zeros((self.n, m)), np.eye(m)])  # ∂s'/∂θ_ref
+        self._B_ref.setflags(write=False)
 
     def command(self, s: np.ndarray) -> np.ndarray:
         """The unsaturated K1 (x − x0) + K2 z."""
@@ -98,16 +91,18 @@ class ClosedLoop:
         """u = sat(K1 (x − x0) + K2 z) (Eq. 4.6)."""
         return self.ctrl.output(s[: self.n] - self.x0, s[self.n:])
 
-    def derivatives(self, t: float, s: np.ndarray) -> np.ndarray:
+    def derivatives(self, t: float, s: np.ndarray, ref: np.ndarray) -> np.ndarray:
         n = self.n
         dx = s[:n] - self.x0
         out = np.empty_like(s)
         pl.derivatives(self.plant, self.data, s[:n], self.output(s), out[:n])
-        self.ctrl.derivative(dx, self.reference_at(t), s[n:], out[n:], self.work)
+        self.ctrl.derivative(dx, ref, s[n:], out[n:], self.work)
         return out
 
-    def jacobian(self, t: float, s: np.ndarray) -> np.ndarray:
-        """Exact except for anti-windup terms (the solver only needs an approximation)."""
+    def jacobians(self, t: float, s: np.ndarray,
+                  ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(∂s'/∂s, ∂s'/∂θ_ref); exact except for anti-windup terms (the solver only needs an
+        approximation)."""
         n, g = self.n, self.ctrl.gains
         live = (np.abs(self.command(s)) < self.ctrl.u_max)[:, None]  # saturated: constant
         A, B = pl.jacobians(self.plant, self.data, s[:n], self.output(s))
@@ -115,40 +110,41 @@ class ClosedLoop:
         J[:n, :n] = A + B @ (g.K1 * live)
         J[:n, n:] = B @ (g.K2 * live)
         J[n:, :n] = -self.ctrl.E
-        return J
+        return J, self._B_ref
+
+
+@dataclass(frozen=True)
+class _ReferenceSignal:
+    """A `Reference` as a `run_bdf` signal: one time -> (m,), breakpoints inside (0, t_final)."""
+
+    reference: Reference
+
+    def __call__(self, t: float) -> np.ndarray:
+        return self.reference(t)[0]
+
+    def breakpoints(self, t_final: float) -> list[float]:
+        return [b for b in self.reference.breakpoints if 0.0 < b < t_final]
 
 
 def simulate_bdf(setup: ControlSetup, eig_set: str, reference: Reference, t: np.ndarray, *,
                  u_max: float = np.inf, anti_windup: AntiWindup = "none",
                  label: str = "nonlinear BDF") -> ClosedLoopRun:
-    """The closed loop on the nonlinear plant by scipy's BDF (tolerances of
-    `brahma.sim.scenario`), restarted at each breakpoint of the reference. The "conditional"
-    anti-windup switches the integrators on and off, a discontinuous right-hand side that
-    chatters at the limit and stalls BDF: run it with `simulate_discrete`."""
-    sys = ClosedLoop(setup, eig_set, reference, u_max=u_max, anti_windup=anti_windup)
+    """The closed loop on the nonlinear plant by `brahma.sim.scenario.run_bdf` (scipy's BDF,
+    its tolerances), restarted at each breakpoint of the reference; `t` starts at 0. The
+    "conditional" anti-windup switches the integrators on and off, a discontinuous right-hand
+    side that chatters at the limit and stalls BDF: run it with `simulate_discrete`."""
     t = np.asarray(t, dtype=float)
-    cuts = [t[0], *[b for b in reference.breakpoints if t[0] < b < t[-1]], t[-1]]
-    S = np.zeros((t.size, sys.s0.size))
-    s = sys.s0.copy()
-    stats = {"nfev": 0, "njev": 0, "nlu": 0, "rtol": BDF_RTOL, "atol": BDF_ATOL}
-    for k, (a, b) in enumerate(itertools.pairwise(cuts)):
-        last = k == len(cuts) - 2
-        mask = (t >= a) & ((t <= b) if last else (t < b))
-        t_seg = np.union1d(t[mask], [b])
-        sys.segment = (a, b)
-        sol = solve_ivp(sys.derivatives, (a, b), s, method="BDF", t_eval=t_seg, rtol=BDF_RTOL,
-                        atol=BDF_ATOL, jac=sys.jacobian)
-        if not sol.success:
-            raise BrahmaError(f"BDF failed on [{a}, {b}]: {sol.message}")
-        S[mask] = sol.y.T[np.searchsorted(t_seg, t[mask])]
-        s = sol.y[:, -1]
-        for key in ("nfev", "njev", "nlu"):
-            stats[key] += int(getattr(sol, key))
+    if t.size < 2 or t[0] != 0.0:
+        raise ConfigError(f"simulate_bdf: the time grid must start at 0, got t[0] = {t[:1]}")
+    sys = ClosedLoop(setup, eig_set, u_max=u_max, anti_windup=anti_windup)
+    traj = run_bdf(sys, sys.s0, _ReferenceSignal(reference), float(t[-1]), t, hold=False)
+    S = traj.x
     n, L = sys.n, sys.plant.layout
     V = np.array([sys.command(row) for row in S])
     U = np.clip(V, -sys.ctrl.u_max, sys.ctrl.u_max)
     F = np.array([pl.derivatives(sys.plant, sys.data, row[:n], u)
                   for row, u in zip(S, U, strict=True)])
+    stats = {k: traj.stats[k] for k in ("nfev", "njev", "nlu", "rtol", "atol")}
     return _run(setup, label, t, reference(t), S[:, L.q], S[:, L.v], F[:, L.v], U, V, stats)
 
 

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from scipy.linalg import expm
 from sim_toy import Toy
 
 from brahma.errors import ConfigError
@@ -31,6 +32,54 @@ def test_bdf_matches_the_exact_piecewise_response():
     np.testing.assert_allclose(tr.x, _exact(toy, x0, SIGNAL, t), atol=1e-7)
     assert tr.stats["nfev"] > 0
     np.testing.assert_array_equal(tr.u[[0, 99, 100, 1000]].ravel(), [1.0, 1.0, -0.5, 1.0])
+
+
+class PiecewiseRamp:
+    """u(t) = c[k] + d[k] (t - a[k]) on [a[k], a[k+1]): varies between its breakpoints and
+    jumps at them."""
+
+    a = np.array([0.0, 0.25, 0.6])
+    c = np.array([1.0, -2.0, 0.5])
+    d = np.array([4.0, 3.0, -6.0])
+
+    def piece(self, t):
+        return int(np.searchsorted(self.a, t, side="right")) - 1
+
+    def __call__(self, t):
+        k = self.piece(t)
+        return np.array([self.c[k] + self.d[k] * (t - self.a[k])])
+
+    def breakpoints(self, t_final):
+        return self.a[(self.a > 0) & (self.a < t_final)]
+
+
+def _exact_ramp(toy, x0, ramp, t):
+    """Exact response to `ramp`: per piece, e^{M s} on [x; t - a; 1], M = [[A, B d, B c], ...]."""
+    X = np.zeros((len(t), 3))
+    x, t_prev = np.array(x0, dtype=float), 0.0
+    for k, tk in enumerate(t):
+        while t_prev < tk:  # advance x from t_prev to tk, piece by piece
+            j = ramp.piece(t_prev)
+            end = min(tk, ramp.a[j + 1] if j + 1 < len(ramp.a) else np.inf)
+            M = np.zeros((5, 5))
+            M[:3, :3] = toy.A
+            M[:3, 3], M[:3, 4] = toy.B[:, 0] * ramp.d[j], toy.B[:, 0] * ramp.c[j]
+            M[3, 4] = 1.0
+            w = expm(M * (end - t_prev)) @ np.r_[x, t_prev - ramp.a[j], 1.0]
+            x, t_prev = w[:3], end
+        X[k] = x
+    return X
+
+
+def test_bdf_without_hold_follows_an_input_that_varies_between_breakpoints():
+    toy, ramp = Toy(), PiecewiseRamp()
+    x0 = np.array([0.3, -0.2, 0.1])
+    t = np.arange(1001) * 1e-3
+    exact = _exact_ramp(toy, x0, ramp, t)
+    tr = run_bdf(toy, x0, ramp, 1.0, t, hold=False)
+    np.testing.assert_allclose(tr.x, exact, atol=1e-7)
+    held = run_bdf(toy, x0, ramp, 1.0, t)  # each piece's first value, held: not the response
+    assert np.max(np.abs(held.x - exact)) > 1e-3
 
 
 def test_fixed_step_exact_hold_samples_the_signal_on_its_breakpoints():
