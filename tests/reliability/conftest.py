@@ -45,8 +45,10 @@ def repeats():
 
 def pytest_runtest_logreport(report):
     if report.when == "call" or (report.when == "setup" and report.outcome != "passed"):
-        outcome = "xfail" if hasattr(report, "wasxfail") else report.outcome
-        _append({"test": report.nodeid, "outcome": outcome})
+        xfail = hasattr(report, "wasxfail")
+        _append({"test": report.nodeid, "outcome": "xfail" if xfail else report.outcome,
+                 "duration_s": round(report.duration, 2),
+                 "reason": report.wasxfail if xfail else ""})
 
 
 

@@ -61,11 +61,15 @@ def test_the_hand_file_has_its_leaves():
 
 @pytest.mark.parametrize("bad", [float("nan"), float("inf"), "x", True, [1.0, 2.0]],
                          ids=["nan", "inf", "str", "bool", "list"])
-def test_every_hand_value_refuses_what_is_not_a_finite_number_and_names_it(bad):
+def test_every_hand_value_refuses_what_is_not_a_finite_number_and_names_it(bad, record):
     for path in HAND_LEAVES:
         with pytest.raises(ConfigError) as e:
             parse_hand(hand_with(path, bad))
         assert path[-1] in str(e.value), (path, str(e.value))
+    record("bad input", f"hand file: each of its {len(HAND_LEAVES)} values set to {bad!r}",
+           expected="ConfigError naming the key", detection=f"{len(HAND_LEAVES)} of "
+           f"{len(HAND_LEAVES)} refused, key named", data_lost="-", state="not loaded",
+           n=len(HAND_LEAVES))
 
 
 def test_negative_values_are_refused_where_the_quantity_cannot_be_negative():
@@ -88,7 +92,8 @@ def test_negative_values_are_refused_where_the_quantity_cannot_be_negative():
     ("gravity = { value = 9.80665", "gravity = { value = 1e300", "uncontrollable"),
     ("length = { value = 0.05054", "length = { value = 1e300", "non-finite"),
 ], ids=["resistance", "gear_ratio", "mass", "gravity", "length"])
-def test_physically_impossible_hands_never_start_a_run(tmp_path, capsys, old, new, words):
+def test_physically_impossible_hands_never_start_a_run(tmp_path, capsys, record, old, new,
+                                                       words):
     # the loader checks signs and finiteness, not plausibility (reported): a 1e300 value loads,
     # and the target refuses it at the gain design, before any output is driven
     assert old in HAND_TEXT
@@ -100,6 +105,10 @@ def test_physically_impossible_hands_never_start_a_run(tmp_path, capsys, old, ne
     err = capsys.readouterr().err
     assert code == 2 and "brahma target: error:" in err and words in err
     assert "running fingers" not in err and "Traceback" not in err
+    record("bad input", f"hand file: {new.split(' =')[0]} = 1e300 (brahma target --hand)",
+           expected="refused before any output", detection="exit 2 at the gain design: "
+           + err.strip().splitlines()[-1].split("error: ")[-1][:70],
+           data_lost="-", state="no run (loader checks signs, not plausibility)")
 
 
 NOT_UTF8 = pytest.mark.xfail(strict=True, raises=UnicodeDecodeError, reason="reported: a file "
@@ -145,7 +154,8 @@ def key_of(path):
                                  pytest.param([], marks=UNHASHABLE),
                                  pytest.param({}, marks=UNHASHABLE)],
                          ids=["str", "-1", "0", "nan", "1e9", "endpoint", "list", "table"])
-def test_every_rig_value_of_a_wrong_kind_is_refused_naming_its_key(bad):
+def test_every_rig_value_of_a_wrong_kind_is_refused_naming_its_key(bad, record):
+    n = 0
     for name, raw in RIGS.items():
         for path in rig_leaves(raw):
             try:
@@ -156,6 +166,11 @@ def test_every_rig_value_of_a_wrong_kind_is_refused_naming_its_key(bad):
             # accepted: only where the value is really valid
             assert (path[-1] in FREE_TEXT and isinstance(bad, str)) or (
                 path[-1] == "watchdog_periods" and bad == 10**9), (name, path, bad)
+            n += 1
+    record("bad input", f"rig files: each value of the bundled rigs set to {bad!r}",
+           expected="ConfigError naming the key (or valid)", detection="every refusal names "
+           f"its key; {n} accepted where the value is valid", data_lost="-",
+           state="not loaded")
 
 
 def test_every_rig_key_removed_is_named_unless_optional():
@@ -243,12 +258,16 @@ def files(tmp_path):
     pytest.param(".toml", 'K = "corrupt.npz"', "cannot read K", marks=KNOWN_GAP_ZIP),
     pytest.param(".toml", b"\x00\xff", "not valid TOML", marks=NOT_UTF8),
 ])
-def test_bad_parameter_files_name_the_parameter(files, suffix, content, words):
+def test_bad_parameter_files_name_the_parameter(files, record, suffix, content, words):
     f = files / f"params{suffix}"
     f.write_bytes(content if isinstance(content, bytes) else content.encode())
     with pytest.raises(ConfigError) as e:
         load_params_file(f, SPECS)
     assert words in str(e.value), str(e.value)
+    shown = content if isinstance(content, str) else repr(content)
+    record("bad input", f"parameter file {shown[:60]}", expected="ConfigError naming it",
+           detection=str(e.value).replace(str(f), f.name)[:90], data_lost="-",
+           state="not loaded")
 
 
 # --------------------------------------------------------------------------- models, eigenvalues
@@ -276,11 +295,14 @@ def design(tmp_path, *args):
     ("-1,abc,-2", "is not a number"),
 ])
 def test_impossible_eigenvalue_requests_exit_2_naming_the_problem(tmp_path, capsys, motor_file,
-                                                                  eigs, words):
+                                                                  record, eigs, words):
     assert design(tmp_path, "--model", motor_file, "--eigs", eigs) == 2
     err = capsys.readouterr().err
     assert "brahma design: error:" in err and words in err, err
     assert not (tmp_path / "K.npz").exists()
+    record("bad input", f"brahma design --eigs {eigs} (motor, N = 3)",
+           expected="exit 2 naming the problem",
+           detection=err.strip().split("error: ")[-1][:80], data_lost="-", state="no gain file")
 
 
 def test_an_ill_conditioned_assignment_is_refused_by_cond_max(tmp_path, capsys, motor_file):

@@ -123,7 +123,15 @@ def target_with_monitor(scenario, **options):
     return t
 
 
-def test_the_default_eq_4_17_step_drives_the_thumb_abduction_past_its_range_and_stops():
+def first_tick_beyond(target, joint, limit):
+    """The first controller tick whose measured angle of `joint` is beyond `limit` (rad)."""
+    m = target.taps["measured_angle"].read_since(0)
+    j = target.joint_names.index(joint)
+    over = m.ticks[np.abs(m.values[:, j]) > limit]
+    return int(over[0]) if over.size else None
+
+
+def test_the_default_eq_4_17_step_drives_the_thumb_abduction_past_its_range_and_stops(record):
     # V_theta3's step (0.61 rad, Eq. 4.17) is beyond the hand file's range of motion
     # (+-0.5 rad): the monitor stops the run as the joint crosses 0.55 rad
     target = target_with_monitor(Scenario())
@@ -131,6 +139,12 @@ def test_the_default_eq_4_17_step_drives_the_thumb_abduction_past_its_range_and_
     trip = assert_safe_state(target, result, "joint_limit", "V_theta3")
     assert 0.55 < trip.value < 0.61
     assert 0.5 < result.run.fault.tick * 1e-3 < 0.8  # after the step at 0.5 s
+    crossed = first_tick_beyond(target, "V_theta3", 0.55)
+    assert crossed == result.run.fault.tick  # the same controller step
+    record("fault", "joint past its range of motion (the Eq. 4.17 step of V_theta3, 0.61 "
+           "rad, vs +-0.5 rad)", expected="safety monitor: safe stop, 0 V",
+           detection="0 ticks: the controller step that measured it past 0.55 rad",
+           data_lost="none (log ends with the 0 V sample)", state="FAULT, every DAC at 0 V")
 
 
 def test_inside_the_limits_the_monitor_checks_every_period_and_never_trips():
@@ -144,15 +158,21 @@ def test_inside_the_limits_the_monitor_checks_every_period_and_never_trips():
     assert result.run.tasks["safety"].activations == 500
 
 
-def test_a_runaway_motor_is_stopped_at_500_rad():
+def test_a_runaway_motor_is_stopped_at_500_rad(record):
     target = target_with_monitor(Scenario(fingers="III"), margin=1e6)  # joint limits off
     target.params.request("K", -np.asarray(target.params.get("K")))  # positive feedback
     result = target.run(duration_s=5.0)
     trip = assert_safe_state(target, result, "motor_angle")
     assert 500.0 < trip.value < 520.0  # one period past the limit at most
+    crossed = first_tick_beyond(target, trip.joint, 500.0 / target._safety.limits.gear_ratio)
+    assert crossed == result.run.fault.tick
+    record("fault", "runaway motor (positive-feedback gain) past 500 rad",
+           expected="safety monitor (Appendix C limit): safe stop, 0 V",
+           detection=f"0 ticks: the step that measured {trip.value:.0f} rad",
+           data_lost="none", state="FAULT, every DAC at 0 V")
 
 
-def test_an_encoder_frozen_while_driven_is_stopped():
+def test_an_encoder_frozen_while_driven_is_stopped(record):
     target = target_with_monitor(Scenario(fingers="III"), frozen_periods=25)
     j = target.joint_names.index("III_theta5")
     board, ch = target.boards.quads[j // 4], j % 4
@@ -173,6 +193,10 @@ def test_an_encoder_frozen_while_driven_is_stopped():
     driven = u.ticks[(np.abs(u.values[:, j]) >= 2.0) & (u.ticks >= 300)]
     assert driven.size and 500 <= driven[0] < 600
     assert result.run.fault.tick - driven[0] == 24 * 4
+    record("fault", "encoder frozen (same count) while driven",
+           expected="safety monitor: safe stop after 25 periods driven at >= 2 V, 0 V",
+           detection="25 controller periods (100 ms) after the first driven period",
+           data_lost="none", state="FAULT, every DAC at 0 V")
 
 
 # --------------------------------------------------------------------------- the ±10 V clamp
