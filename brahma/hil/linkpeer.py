@@ -37,6 +37,7 @@ from brahma.hil.schema import (
     encode,
     frame,
 )
+from brahma.io.codes import IP_BIPOLAR_10V_12BIT
 
 TOPICS_OUT = ("sensors", "burst", "heartbeat")
 DAMAGE = ("bad_magic", "bad_version", "crc", "truncated", "extended", "unknown_kind",
@@ -44,8 +45,10 @@ DAMAGE = ("bad_magic", "bad_version", "crc", "truncated", "extended", "unknown_k
 
 
 def echo_sensors(dac: DacOut) -> SensorsIn:
-    """The peer's answer to a DAC frame: counts = code - 2048 per channel, ADC = the codes."""
-    return SensorsIn(tuple(c - 2048 for c in dac.codes), dac.codes)
+    """The peer's answer to a DAC frame: counts = code - 2048 (the 0 V code) per channel, ADC =
+    the codes."""
+    zero = IP_BIPOLAR_10V_12BIT.zero_code
+    return SensorsIn(tuple(c - zero for c in dac.codes), dac.codes)
 
 
 def burst_message(seq: int, node_id: int, base_ns: int) -> bytes:

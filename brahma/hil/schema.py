@@ -41,6 +41,8 @@ from typing import Any, ClassVar
 import numpy as np
 
 from brahma.errors import BrahmaError
+from brahma.io.codes import IP_BIPOLAR_10V_12BIT
+from brahma.io.counter import COUNTER_BITS
 
 MAGIC = b"BRHM"
 SCHEMA_VERSION = 1
@@ -52,10 +54,10 @@ BROADCAST = 0xFFFF
 FLAG_SIMULATED = 0x0001  # the sender's data comes from a simulation, not from a physical part
 KNOWN_FLAGS = FLAG_SIMULATED
 
-DAC_MAX_CODE = 4095  # IP220: 12 bit
-ADC_MAX_CODE = 4095  # IP320: 12 bit
-COUNT_MIN = -(1 << 23)  # IP-Quadrature: signed 24-bit counter reading
-COUNT_MAX = (1 << 23) - 1
+DAC_MAX_CODE = IP_BIPOLAR_10V_12BIT.max_code  # IP220: 12 bit, 4095
+ADC_MAX_CODE = IP_BIPOLAR_10V_12BIT.max_code  # IP320: 12 bit, 4095
+COUNT_MIN = -(1 << (COUNTER_BITS - 1))  # IP-Quadrature: signed 24-bit counter reading
+COUNT_MAX = (1 << (COUNTER_BITS - 1)) - 1
 MAX_NDIM = 8
 MAX_NAME_BYTES = 255
 
