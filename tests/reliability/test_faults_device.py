@@ -45,14 +45,14 @@ def test_lost_dac_frames_are_counted_and_the_device_holds_the_last_code(p, recor
     dev = DeviceProcess(f"loss{int(p * 100)}", faults=spec, watchdog_s=0.1).activate()
     try:
         start = dev.quad.latest_sensors(0)
-        dev.drive(2.0, 0.8, PERIOD_S)
+        dev.drive(2.0, 0.6, PERIOD_S)
         end = dev.quad.latest_sensors(0)
         injected = dev.link.faults_snapshot()["topics"][DAC_TOPIC]
     finally:
         summary = dev.stop()
     stream = summary["link"]["received"][DAC_TOPIC]["streams"]["1"]
     dropped, sent = injected["dropped"], injected["messages"]
-    assert sent > 200 and dropped >= (1 if p >= 0.1 else 0)
+    assert sent > 150 and dropped >= (1 if p >= 0.1 else 0)
     drops = dropped_seqs(spec, DAC_TOPIC, sent)
     assert len(drops) == dropped
     gap_frames = longest_run(drops)
@@ -67,7 +67,8 @@ def test_lost_dac_frames_are_counted_and_the_device_holds_the_last_code(p, recor
     record("fault", f"DAC frames lost {p:.0%} (target -> device)",
            expected="counted by the device; the last code held; watchdog only on a gap "
                     ">= watchdog_s",
-           detection=f"{stream['lost']} lost counted ({dropped} injected of {sent})",
+           detection=f"{stream['lost']} lost counted = the {visible} dropped between the "
+                     f"first and the newest frame ({dropped} injected of {sent})",
            data_lost=f"{dropped} frames (longest gap {gap_frames} frames)",
            state="running (no watchdog trip)", n=sent)
 

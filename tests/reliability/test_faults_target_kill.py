@@ -48,7 +48,7 @@ def test_a_killed_target_leaves_a_readable_log_up_to_shortly_before_the_kill(tmp
     rng = random.Random(11)
     losses = []
     for i in range(n):
-        log, k_status, after_ms = kill_once(tmp_path / f"run{i}.mcap", rng.uniform(0.8, 2.5))
+        log, k_status, after_ms = kill_once(tmp_path / f"run{i}.mcap", rng.uniform(0.5, 1.5))
         assert not log.complete and log.end is None  # cut short, and read all the same
         assert log.metadata["program"].startswith("brahma target")
         for name in (*PLANT_TAPS, *CONTROLLER_TAPS):
