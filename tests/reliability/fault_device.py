@@ -1,6 +1,7 @@
-"""Child process of the reliability tests: `brahma device` (free mode, channel 0, unit bench-1)
-with faults injected on its own publishers, until STOP; then its summary and what was injected
-as one JSON line on stdout.
+"""Child process of the reliability tests: a device node as `brahma device` runs it (free mode,
+channel 0, unit bench-1, `DeviceNode`), with faults injected on its own publishers ("none":
+none), until STOP; then its summary and what was injected as one JSON line on stdout. (The
+`brahma` CLI takes ~4 s to start: it imports every subcommand; this takes ~1 s.)
 
     python fault_device.py --connect tcp/127.0.0.1:PORT --rig RIG --inject SPEC [--node-id 11]
 """

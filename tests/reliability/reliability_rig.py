@@ -1,5 +1,5 @@
-"""Test harness: a `brahma device` node in its own process, and this process as the target side
-(a link, optionally a FaultyLink, and the device boards), as a target would drive it."""
+"""Test harness: a device node in its own process, and this process as the target side (a link,
+optionally a FaultyLink, and the device boards), as a target would drive it."""
 
 import json
 import subprocess
@@ -20,32 +20,28 @@ EXT_TOKEN = "reliability-ext-token"  # the session's `brahma target --ext` (conf
 
 
 class DeviceProcess:
-    """A `brahma device --channel 0` process connected to this side's link on `rig`.
-    `faults`: a spec for this side's publishers (the DAC frames and commands it sends);
-    `device_faults`: a spec for the device's own publishers (its counts, heartbeats, statuses;
-    then the node runs as fault_device.py, free mode)."""
+    """A device node process (channel 0, free mode: `DeviceNode`, as `brahma device` runs it,
+    started by fault_device.py, which skips the CLI's 4 s start) connected to this side's
+    link on `rig`. `faults`: a spec for this side's publishers (the DAC frames and commands it
+    sends); `device_faults`: a spec for the device's own publishers (counts, heartbeats,
+    statuses)."""
 
-    def __init__(self, rig, *args, mode="free", faults=None, device_faults=None,
-                 stale_after=20, watchdog_s=0.1):
+    def __init__(self, rig, *, faults=None, device_faults=None, stale_after=20,
+                 watchdog_s=0.1):
         port = free_local_port()
         listen = [f"tcp/127.0.0.1:{port}"]
         self.link = (Link.open(1, rig=rig, listen=listen) if faults is None
                      else FaultyLink.open(1, faults=faults, rig=rig, listen=listen))
         self.stderr = tempfile.TemporaryFile(mode="w+")
         self.summary = None
-        if device_faults is None:
-            cmd = ["-m", "brahma.host.cli", "device", "--node-id", str(DEVICE_NODE),
-                   "--connect", listen[0], "--rig", rig, "--channel", "0", "--mode", mode,
-                   "--idle-timeout-s", "60", *args]
-        else:
-            cmd = [str(FAULT_DEVICE), "--node-id", str(DEVICE_NODE), "--connect", listen[0],
-                   "--rig", rig, "--inject", device_faults]
-        self.proc = subprocess.Popen([sys.executable, *cmd, "--watchdog-s", str(watchdog_s)],
-                                     stdout=subprocess.PIPE, stderr=self.stderr, text=True)
+        self.proc = subprocess.Popen(
+            [sys.executable, str(FAULT_DEVICE), "--node-id", str(DEVICE_NODE), "--connect",
+             listen[0], "--rig", rig, "--inject", device_faults or "none", "--watchdog-s",
+             str(watchdog_s)], stdout=subprocess.PIPE, stderr=self.stderr, text=True)
         self.dac = DeviceDac(self.link)
         self.quad = DeviceQuadrature(self.link, self.dac)
         self.dac.configure()
-        self.quad.configure({"mode": mode, "activate_timeout_s": DEADLINE_S,
+        self.quad.configure({"mode": "free", "activate_timeout_s": DEADLINE_S,
                              "stale_after": stale_after})
 
     def activate(self):

@@ -1,0 +1,137 @@
+"""Node kills in a running rig (`brahma.hil.launcher`: every node its own process).
+
+Controller node killed with `kill -9` at random moments (3 times here, 100 with the bench's
+--full), in one run of the classical rig with the degrade policy, a new controller node started
+after each kill. Expected: the target's command watchdog trips exactly W * D = 2 controller
+periods (8 ticks) of on-time ticks after the last command it applied, drives every output to
+0 V and holds them there until the new node's commands come (RESUMED). Ticks the target ran
+late (catching up after an overrun: no command could have come for them) do not count towards
+the limit; they are reported.
+
+Device node killed (hybrid rig): the target's counter read of the device channel finds no new
+sample for stale_after = 20 base ticks, the run faults and ends with every output at 0 V."""
+
+import os
+import random
+import time
+
+import numpy as np
+import pytest
+from reliability_rig import EXT_TOKEN
+
+from brahma.hil.faults import kill
+from brahma.hil.launcher import Launcher, LaunchOptions, NodeProcess, plan_rig
+from brahma.hil.remote_io import REMOTE_TAPS
+from brahma.hil.rig import load_rig
+from brahma.logs import read_log
+
+PERIODS, DIVISOR = 2, 4  # the bundled rigs' watchdog_periods, controller divisor
+
+
+def held_values(stream, until, timeout_s=20.0):
+    """Wait until `until(value)` holds for the streamed safe_hold tap; its last tick."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        left = deadline - time.monotonic()
+        assert left > 0, "the safe_hold tap never got there"
+        frame = stream.get(left)
+        assert frame is not None, "the stream ended"
+        for b in frame.blocks:
+            if b.name == "safe_hold" and until(b.values[-1]):
+                return int(b.ticks[-1])
+
+
+@pytest.fixture
+def classical(tmp_path):
+    plan = plan_rig(load_rig("classical"), tmp_path,
+                    LaunchOptions(token=EXT_TOKEN, duration_s=600, degrade=True, rt=False,
+                                  status_every_s=0))
+    spawned = []
+    try:
+        with Launcher(plan) as rig:
+            rig.start_run()
+            yield plan, rig, spawned
+    finally:  # the launcher stopped its own nodes; the controllers started here too
+        for node in spawned:
+            node.stop(5.0)
+
+
+def test_a_killed_controller_node_trips_the_watchdog_within_2_periods_to_0_volts(
+        classical, repeats, record):
+    plan, rig, spawned = classical
+    n = repeats(3, 100)  # ~5 s each: a new controller node starts after every kill
+    rng = random.Random(7)
+    controller = rig.nodes["controller"]
+    client = rig.connect_client()
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    assert "safe_hold" in REMOTE_TAPS
+    held_at = []  # per kill: a tick by which the outputs were held (the trip is before it)
+    seen_ms = []  # per kill: wall time until the hold showed in the stream (25 frames/s)
+    with client.stream(["safe_hold"], sample_hz=250) as s:
+        held_values(s, lambda v: v == 0.0)
+        for _ in range(n):
+            time.sleep(rng.uniform(0.1, 0.6))  # a random moment of the run
+            t_kill = time.monotonic()
+            kill(controller.proc)
+            held_at.append(held_values(s, lambda v: v == 1.0))  # outputs held at 0 V
+            seen_ms.append((time.monotonic() - t_kill) * 1e3)
+            controller = NodeProcess(plan.process("controller"), plan.run_dir, env)
+            spawned.append(controller)
+            controller.wait_ready(time.monotonic() + 60.0)
+            held_values(s, lambda v: v == 0.0)  # its commands again: the outputs follow
+    client.stop()
+    rig.supervise(deadline_s=30)
+    log = read_log(plan.run_dir / "target.mcap")
+    events = [e for e in log.timing if e.get("source") == "watchdog"]
+    trips = [e for e in events if e["event"] == "trip"]
+    resumes = [e for e in events if e["event"] == "resume"]
+    assert len(trips) >= n and len(resumes) == len(trips)
+    v, hold = log.signals["voltage"], log.signals["safe_hold"]
+    on_time, late = [], []
+    for trip, resume in zip(trips, resumes, strict=True):  # every trip, a kill's or not
+        assert trip["tick"] - trip["applied_tick"] - trip["late_ticks"] == PERIODS * DIVISOR
+        held = (v.ticks >= trip["tick"]) & (v.ticks < resume["tick"])
+        assert held.sum() >= resume["tick"] - trip["tick"] - 1
+        assert np.all(v.values[held] == 0.0), trip  # safe state: every output at 0 V
+        assert np.all(hold.values[(hold.ticks > trip["tick"]) & (hold.ticks < resume["tick"])]
+                      == 1.0)
+    for tick in held_at:  # the trip each kill caused: the last one before the hold was seen
+        trip = max((t for t in trips if t["tick"] <= tick), key=lambda t: t["tick"])
+        on_time.append(trip["tick"] - trip["applied_tick"] - trip["late_ticks"])
+        late.append(trip["late_ticks"])
+    extra = len(trips) - n  # commands late by > 2 periods (e.g. while a new node started)
+    record("fault", "controller node killed with kill -9 at a random moment (classical rig, "
+           "degrade, a new node after each kill)",
+           expected="watchdog trips 2 controller periods (8 on-time ticks) after the last "
+                    "command; every output 0 V until the new node's commands",
+           detection=f"{max(on_time)} on-time ticks in every kill; late ticks (target behind "
+                     f"real time) in {sum(x > 0 for x in late)} of {n} kills, max {max(late)}; "
+                     f"hold seen on the stream {np.median(seen_ms):.0f} ms (median), "
+                     f"{max(seen_ms):.0f} ms (max) after the kill",
+           data_lost="commands of the dead node",
+           state=f"0 V, then RESUMED ({n} of {n}); {extra} more trips from late commands "
+                 "(load while a new node starts), each also 0 V then RESUMED", n=n)
+
+
+def test_a_killed_device_node_faults_the_run_to_0_volts(tmp_path, record):
+    plan = plan_rig(load_rig("hybrid"), tmp_path,
+                    LaunchOptions(token=EXT_TOKEN, duration_s=600, rt=False, status_every_s=0))
+    with Launcher(plan) as rig:
+        rig.start_run()
+        client = rig.connect_client()
+        while client.status().tick < 1000:
+            time.sleep(0.02)
+        device = next(p for p in plan.processes if p.role == "device")
+        kill(rig.nodes[device.name].proc)
+        outcome = rig.supervise(deadline_s=30)
+    summary = outcome.target_summary
+    assert outcome.exit_codes["target"] == 1 and summary["status"] == "fault"
+    assert "stale counts" in summary["fault"] and "20 reads" in summary["fault"]
+    log = read_log(plan.run_dir / "target.mcap")
+    v = log.signals["voltage"]
+    assert np.any(v.values != 0.0) and np.all(v.values[-1] == 0.0)  # ends at 0 V
+    record("fault", "device node killed with kill -9 (hybrid rig)",
+           expected="stale device stream after 20 base ticks: run faults, 0 V",
+           detection="StaleStreamError after 20 reads without a sample (20 ticks)",
+           data_lost="the device's counts after the kill",
+           state="FAULT; every output 0 V; target exit 1")
