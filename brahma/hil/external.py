@@ -134,6 +134,15 @@ class _Stream:
     unmatched_since: float | None = None
 
 
+def _ticking(report: RunReport) -> bool:
+    """Whether the loop behind a run report is ticking, so a write applies at its next tick
+    boundary: RUNNING, or READY / ESTOP with a tick (the outputs held or latched at 0 V on a
+    live loop, as `brahma.hil.target_external.TargetControl` reports them; READY or ESTOP
+    before the first tick, tick -1, is a run not begun)."""
+    return report.state == NodeState.RUNNING or (
+        report.state in (NodeState.READY, NodeState.ESTOP) and report.tick >= 0)
+
+
 def check_loopback(endpoints: Sequence[str], what: str) -> None:
     """ConfigError unless every endpoint's host is a loopback address or 'localhost'."""
     for ep in endpoints:
@@ -387,7 +396,8 @@ class ExternalModeServer:
         if applied is None:
             self._bump("writes_queued")
             return Ack(msg.seq, ReplyStatus.QUEUED, text="validated and queued; takes effect at "
-                       "the next tick boundary (the run is not ticking)")
+                       "the next tick boundary (the run is not ticking, or its boundary did not "
+                       "come within the server's apply timeout)")
         self._bump("writes_applied")
         tick, versions = applied
         return Ack(msg.seq, ReplyStatus.OK, tick=tick, text="applied",
@@ -397,7 +407,7 @@ class ExternalModeServer:
                       log_start: int) -> tuple[int, dict[str, int]] | None:
         """(tick, versions) of the apply that took these writes, or None if the run is not
         ticking or the boundary did not come within apply_timeout_s."""
-        if self.control.status().state != NodeState.RUNNING:
+        if not _ticking(self.control.status()):
             return None
         deadline = time.monotonic() + self.apply_timeout_s
         log_ = self.params.change_log

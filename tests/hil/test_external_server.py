@@ -3,6 +3,7 @@ records (in process, with a stand-in run control), and malformed requests sent t
 target running in its own process."""
 
 import struct
+import threading
 import time
 
 import pytest
@@ -136,6 +137,66 @@ def test_token_checks_count_and_report_rejections_and_writes_queue_when_stopped(
         finally:
             for c in (bad, anon, good):
                 c.close()
+
+
+class TickingTarget(StoppedTarget):
+    """A run control over a stand-in loop that applies the queued parameter changes at each
+    tick boundary and then notes the tick (as the executive does), reporting `state`: READY or
+    ESTOP with outputs held or latched while the loop ticks, as `TargetControl` does."""
+
+    def __init__(self, params, state):
+        super().__init__()
+        self.params, self.state, self.tick = params, state, -1
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, daemon=True)
+
+    def _loop(self):
+        while not self._stop.wait(0.0005):
+            self.params.apply_pending(self.tick + 1)
+            self.tick += 1
+
+    def __enter__(self):
+        self._thread.start()
+        deadline = time.monotonic() + DEADLINE_S
+        while self.tick < 0:
+            assert time.monotonic() < deadline, "the stand-in loop does not tick"
+            time.sleep(0.001)
+        return self
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        self._thread.join(DEADLINE_S)
+
+    def status(self):
+        return RunReport(self.state, self.tick)
+
+
+@pytest.mark.parametrize("state", [NodeState.READY, NodeState.ESTOP])
+def test_a_write_while_the_loop_ticks_with_held_outputs_is_acked_at_its_tick(state):
+    port = free_local_port()
+    params = make_params()
+    with TickingTarget(params, state) as control, ExternalModeServer(
+            f"tcp/127.0.0.1:{port}", params, TapSet(), control, TOKEN,
+            apply_timeout_s=DEADLINE_S) as server, ExternalModeClient.connect(
+            f"tcp/127.0.0.1:{port}", token=TOKEN, timeout_s=2 * DEADLINE_S) as client:
+        ack = client.set("kp", 2.0)
+        assert ack.status == ReplyStatus.OK and ack.text == "applied"
+        rec = params.change_log[-1]
+        assert (rec.name, rec.value, rec.version) == ("kp", 2.0, 1)
+        assert ack.tick == rec.tick >= 0 and dict(ack.versions) == {"kp": 1}
+        assert params.get("kp") == 2.0 and server.counters()["writes_applied"] == 1
+
+
+def test_a_write_before_the_loop_has_ticked_is_queued():
+    port = free_local_port()
+    params = make_params()
+    control = TickingTarget(params, NodeState.READY)  # never started: tick -1
+    with ExternalModeServer(f"tcp/127.0.0.1:{port}", params, TapSet(), control, TOKEN,
+                            apply_timeout_s=DEADLINE_S), ExternalModeClient.connect(
+            f"tcp/127.0.0.1:{port}", token=TOKEN, timeout_s=2 * DEADLINE_S) as client:
+        ack = client.set("kp", 2.0)
+    assert ack.status == ReplyStatus.QUEUED and ack.tick == -1
+    assert params.pending() == 1 and params.get("kp") == 1.0
 
 
 @pytest.fixture(scope="module")

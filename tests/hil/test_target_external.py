@@ -186,16 +186,23 @@ def test_estop_latches_the_outputs_at_zero_until_reset_and_start(client):
         rec.until(stop.tick + 300)
         st = client.status()
         assert st.state == NodeState.ESTOP and f"latched at tick {stop.tick}" in st.text
+        # the loop ticks on with the outputs latched: a write applies at the next boundary
+        # (a step reference: its period and duty do not move anything)
+        latched_write = client.set("reference.period", 3.0)
         with pytest.raises(RejectedError, match="reset first") as e:
             client.start()
         assert e.value.ack.status == ReplyStatus.REFUSED
         reset = client.reset()
         rec.until(reset.tick + 100)
         assert client.status().state == NodeState.READY
+        held_write = client.set("reference.duty", 0.25)
         start = client.start()
         rec.until(start.tick + 400)
     assert client.status().state == NodeState.RUNNING
     assert stop.tick < reset.tick < start.tick
+    for write, after in ((latched_write, stop.tick), (held_write, reset.tick)):
+        assert write.status == ReplyStatus.OK and after < write.tick <= start.tick
+    assert (client.get("reference.period"), client.get("reference.duty")) == (3.0, 0.25)
     (kv, v), (kd, d), (kh, h) = (rec[n] for n in names)
     assert rec.lost == 0
     assert np.any(v[kv <= live_until] != 0.0) and np.all(h[kh <= live_until] == 0)
