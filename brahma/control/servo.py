@@ -17,7 +17,10 @@ Anti-windup (OFF by default, as in the thesis, whose controller was designed wit
   back_calculation: dz/dt = e + K2⁺ (u − v)/T_t, which pulls the integral part of u toward
       the saturated value with time constant T_t (`tracking_time`).
 Gains can be swapped live with `set_gains(K)`: validated, then replaced in one reference
-assignment, so a step sees either the old or the new gains, and the state survives.
+assignment, so a step sees either the old or the new gains, and the state survives (as in the
+thesis: u jumps by (K_new − K_old) [x; z]). `set_gains(K, bumpless=True, state=..., x=...)`
+instead re-initializes z so that the command is continuous at the switch:
+    K2_new z_new = K1_old x + K2_old z − K1_new x   (least squares, z_new = K2_new⁺ (...)).
 """
 
 from __future__ import annotations
@@ -130,9 +133,27 @@ class ServoController:
     def gains(self) -> ServoGains:
         return self._gains
 
-    def set_gains(self, K) -> None:
-        """Validate and swap K atomically; the integrator state is kept."""
-        self._gains = make_gains(K, self.n, self.m)
+    def set_gains(self, K, *, bumpless: bool = False, state: ServoState | None = None,
+                  x: np.ndarray | None = None) -> None:
+        """Validate and swap K atomically (module docstring).
+
+        bumpless False (default): the integrator state is kept. bumpless True: `state.z` is
+        re-initialized so that K1 x + K2 z at the measured plant state `x` (n,) is the same
+        with the new gains as with the old, in least squares if K2_new is singular; call it
+        between steps, from the thread that steps. A rejected K changes nothing."""
+        new = make_gains(K, self.n, self.m)
+        if bumpless:
+            if state is None or x is None:
+                raise ConfigError("set_gains(bumpless=True) needs the run's state and the "
+                                  "measured plant state x")
+            x = np.asarray(x, dtype=float)
+            if x.shape != (self.n,) or not np.all(np.isfinite(x)):
+                raise ConfigError(f"set_gains(bumpless=True): x must be {self.n} finite "
+                                  f"values, got shape {x.shape}")
+            old = self._gains
+            v = old.K1 @ x + old.K2 @ state.z  # the command with the old gains
+            state.z[:] = new.K2_pinv @ (v - new.K1 @ x)
+        self._gains = new
 
     def create_state(self) -> ServoState:
         return ServoState.zeros(self.m)

@@ -76,9 +76,17 @@ class ServoNode:
     def state_sizes(self) -> MappingProxyType:
         return MappingProxyType({"z": self.m, "theta_prev": self.m})
 
-    def set_gains(self, K: np.ndarray) -> None:
-        """Swap K (validated; the integrators are kept)."""
-        self.servo.set_gains(K)
+    def set_gains(self, K: np.ndarray, *, bumpless: bool = False,
+                  state: ServoNodeState | None = None) -> None:
+        """Swap K (validated). bumpless False: the integrators are kept. bumpless True: they
+        are re-initialized so that the command at the last sample's x = [theta; omega] is the
+        same with the new K (`ServoController.set_gains`); needs the run's `state`."""
+        if not bumpless:
+            self.servo.set_gains(K)
+            return
+        if state is None:
+            raise ConfigError("set_gains(bumpless=True) needs the node's run state")
+        self.servo.set_gains(K, bumpless=True, state=state.servo, x=state.x)
 
     def create_state(self) -> ServoNodeState:
         m = self.m

@@ -146,6 +146,64 @@ def test_set_gains_validates_and_keeps_state(hand):
         c.gains.K[0, 0] = 1.0  # read-only: the live gains cannot be edited in place
 
 
+def test_bumpless_gain_switch_keeps_the_command_continuous(hand):
+    """At the same x, the first output after a bumpless switch equals the command the old
+    gains would have given (and the default switch jumps)."""
+    _, _, E, K = hand
+    x, r = np.full(24, 0.01), np.full(12, 0.1)
+    rng = np.random.default_rng(3)
+    K_new = K * rng.uniform(0.5, 2.0, K.shape)  # a different K1 and K2
+    outputs = {}
+    for bumpless in (False, True):
+        c = ServoController(K, E, Ts=0.004, u_max=np.inf)
+        s = c.create_state()
+        for _ in range(5):
+            c.step(s, x, r)
+        old = K @ np.concatenate([x, s.z])  # what the next step would output with K
+        if bumpless:
+            c.set_gains(K_new, bumpless=True, state=s, x=x)
+        else:
+            c.set_gains(K_new)
+        outputs[bumpless] = (old, c.step(s, x, r).copy())
+    old, u = outputs[True]
+    np.testing.assert_allclose(u, old, rtol=1e-9, atol=1e-12)
+    old, jumped = outputs[False]
+    assert np.max(np.abs(jumped - old)) > 1e-2  # the kept integrators times the new K2
+
+
+def test_bumpless_switch_to_a_singular_k2_matches_in_least_squares(hand):
+    _, _, E, K = hand
+    c = ServoController(K, E, Ts=0.004, u_max=np.inf)
+    s = c.create_state()
+    x, r = np.full(24, 0.02), np.full(12, 0.2)
+    for _ in range(5):
+        c.step(s, x, r)
+    z_old = s.z.copy()
+    v_old = K @ np.concatenate([x, z_old])
+    K_new = K.copy()
+    K_new[0, 24:] = 0.0  # joint 0 gets no integral action: its command cannot be kept
+    c.set_gains(K_new, bumpless=True, state=s, x=x)
+    v_new = c.gains.K1 @ x + c.gains.K2 @ s.z
+    np.testing.assert_allclose(v_new[1:], v_old[1:], rtol=1e-9, atol=1e-12)
+    assert v_new[0] == pytest.approx(K_new[0, :24] @ x)
+    # least squares: no other z does better
+    best = np.linalg.lstsq(c.gains.K2, v_old - c.gains.K1 @ x, rcond=None)[0]
+    np.testing.assert_allclose(s.z, best, rtol=1e-9, atol=1e-12)
+
+
+def test_bumpless_switch_needs_the_state_and_x(hand):
+    _, _, E, K = hand
+    c = ServoController(K, E, Ts=0.004)
+    s = c.create_state()
+    s.z[:] = 0.5
+    old = c.gains
+    with pytest.raises(ConfigError, match="needs the run's state"):
+        c.set_gains(2 * K, bumpless=True, state=s)
+    with pytest.raises(ConfigError, match="24 finite values"):
+        c.set_gains(2 * K, bumpless=True, state=s, x=np.zeros(12))
+    assert c.gains is old and np.all(s.z == 0.5)  # nothing changed
+
+
 def test_saturation_and_anti_windup(hand):
     """A large step saturates: conditional integration and back-calculation cut the overshoot
     of the windup case (the thesis ran without anti-windup and exceeded ±10 V)."""

@@ -116,6 +116,22 @@ def test_output_enable_off_writes_zero_volts_and_holds_reset(design):
     assert np.all(codes == DAC.zero_code) and np.all(state.servo.z == 0)
 
 
+def test_servo_node_bumpless_gain_switch_keeps_the_command(design):
+    node = ServoNode(design.K, design.E, ENC, 0.004, u_max=np.inf)
+    state = node.create_state()
+    counts, ref = np.arange(12, dtype=np.int64) * 40, np.full(12, 0.3)
+    for _ in range(5):
+        node.step(state, counts, ref)
+    x = state.x.copy()
+    before = design.K @ np.concatenate([x, state.servo.z])
+    with pytest.raises(ConfigError, match="run state"):
+        node.set_gains(2 * design.K, bumpless=True)
+    node.set_gains(2 * design.K, bumpless=True, state=state)
+    node.step(state, counts, ref)  # the same counts: the same x, omega = 0 again
+    np.testing.assert_array_equal(state.x, x)
+    np.testing.assert_allclose(state.u, before, rtol=1e-9, atol=1e-12)
+
+
 # ---- the plant node ---------------------------------------------------------------------------
 def test_substeps_keep_explicit_methods_stable(hand):
     flex = build_plant(hand, "III,IV,V", coupling="flexible")
