@@ -141,6 +141,8 @@ class ControllerNode:
         self.link.subscribe(PARAMS_TOPIC, ParamWrite, callback=self._on_param, queue_size=1)
         self._sensors = self.link.subscribe(SENSORS_TOPIC, SensorsIn, callback=self._on_sensors,
                                             queue_size=1)
+        # declare the command publisher now, not on the first frame (tick -1: never applied)
+        self.link.publish(COMMANDS_TOPIC, DacOut(tuple(self._zero.tolist())), tick=-1)
 
     # ---- the link's receive thread
     def _on_param(self, msg: Message) -> None:
@@ -169,11 +171,13 @@ class ControllerNode:
 
     def _on_sensors(self, msg: Message) -> None:
         arrival = now_ns()
+        k = msg.tick
+        if k < 0:  # the target's warm-up frame (declares its publisher): not a sample
+            return
         with self._lock:
             self._last_frame_ns = self._last_activity = arrival
             if self._first_frame_ns is None:
                 self._first_frame_ns = arrival
-            k = msg.tick
             if k <= self.last_tick:
                 self.counts["old_frames"] += 1
                 return

@@ -3,7 +3,7 @@ docs/rig.md).
 
     plan = plan_rig(load_rig("classical"), run_dir, LaunchOptions(token="s3cret"))
     with Launcher(plan) as rig:          # starts, waits for READY, stops everything at the end
-        rig.start_run()                  # START through External Mode
+        rig.start_run()                  # the target's run begins (its start gate)
         outcome = rig.supervise()        # until the target ends, a node dies or Ctrl-C
     outcome.exit_codes                   # per process: exit code (negative: killed by signal)
 
@@ -20,7 +20,9 @@ target 1, controller 2, device 16 + channel (`node_ids`).
 
 Start: every process but the host at once; READY is a JSON line {"ready": true, ...} on the
 process's stdout (the target's comes once the controller node and every device answered, so
-it names a node that did not come up); then the dashboard. A node that exits or misses the
+it names a node that did not come up; a device prints none); then the dashboard. The target
+waits at its start gate (a line on its stdin) until `start_run`, so the run begins with every
+node, the dashboard included, up. A node that exits or misses the
 deadline fails the start with its name, exit status and stderr tail (`LaunchError`).
 Stop (end of run, a dead target, Ctrl-C, an error): SIGINT to the target, then to the other
 nodes (they get a grace period to end by themselves first when the target is gone), then
@@ -70,7 +72,8 @@ class LaunchOptions:
     ready_timeout_s: float = 60.0
     grace_s: float = 5.0
     device_mode: str = "free"
-    device_idle_timeout_s: float = 5.0
+    stale_after: int = 50  # on-time target ticks without a device sample: stale stream
+    device_idle_timeout_s: float = 5.0  # after the start-up allowance (ready_timeout_s)
     params: Path | None = None
     hand: Path | None = None
     trace: bool = False
@@ -142,6 +145,24 @@ def node_ids(rig: Rig) -> dict[str, int]:
     return ids
 
 
+def device_substep_s(joint: str, hand: Path | None = None) -> float:
+    """The largest of 100, 50, 25, 12.5 us that the device model accepts for the finger load of
+    `joint` (a light distal link makes the coupling mode fast: `brahma.hil.device_model`)."""
+    from brahma.hil import device_model as dm
+    from brahma.model.params import load_hand
+
+    finger, _, theta = joint.partition("_")
+    model_hand = load_hand(hand)
+    for h in (1e-4, 5e-5, 2.5e-5, 1.25e-5):
+        try:
+            dm.build_named(finger=finger, joint=theta, substep_s=h, hand=model_hand)
+            return h
+        except ConfigError:
+            continue
+    raise ConfigError(f"joint {joint}: the device model resolves its finger load at no substep "
+                      "down to 12.5 us")
+
+
 def target_name(rig: Rig) -> str:
     return rig.nodes_of("target")[0].name
 
@@ -201,7 +222,8 @@ def plan_rig(rig: Rig, run_dir: Path, options: LaunchOptions) -> RigPlan:
              "--listen", target_ep, "--log", str(run_dir / "target.mcap"),
              "--status-every", f"{o.status_every_s:g}", "--ready-timeout-s",
              f"{o.ready_timeout_s:g}", "--sync-wait-s", f"{o.sync_wait_s:g}",
-             "--device-mode", o.device_mode]
+             "--device-mode", o.device_mode, "--stale-after", str(o.stale_after),
+             "--wait-start"]
     targs += ["--duration", f"{o.duration_s:g}"] if o.duration_s else []
     targs += ["--degrade"] if o.degrade else []
     targs += [] if o.rt else ["--no-rt"]
@@ -211,7 +233,7 @@ def plan_rig(rig: Rig, run_dir: Path, options: LaunchOptions) -> RigPlan:
     targs += ["--hand", str(o.hand)] if o.hand else []
     procs.append(ProcessSpec(tname, tname, "target", TARGET_ID, target_ep,
                              (*targs, *o.extra.get(tname, ()))))
-    cli = (*py, "brahma.host.cli")
+    cli = (*py, "brahma.hil.launcher")  # one command module only: `node_command`
     if rig.controller != tname:
         c = rig.controller
         cargs = [*cli, "controller", "--rig", rig_arg, "--node-id", str(ids[c]),
@@ -231,7 +253,8 @@ def plan_rig(rig: Rig, run_dir: Path, options: LaunchOptions) -> RigPlan:
         dargs = [*cli, "device", "--node-id", str(ids[name]), "--rig", rig.name, "--channel",
                  str(channel), "--listen", ep, "--connect", target_ep, "--mode", o.device_mode,
                  "--finger", finger, "--joint", theta, "--seed", str(channel),
-                 "--idle-timeout-s", f"{o.device_idle_timeout_s:g}"]
+                 "--substep-s", f"{device_substep_s(joint, o.hand):g}",
+                 "--idle-timeout-s", f"{o.device_idle_timeout_s + o.ready_timeout_s:g}"]
         dargs += ["--params", str(o.hand)] if o.hand else []
         procs.append(ProcessSpec(name, node, "device", ids[name], ep,
                                  (*dargs, *o.extra.get(name, ())), channel, joint))
@@ -262,15 +285,18 @@ class NodeProcess:
     """One child process: stdout teed to `<name>.out` (its JSON lines collected), stderr in
     `<name>.err`, in its own session."""
 
-    def __init__(self, spec: ProcessSpec, run_dir: Path, env: dict[str, str] | None = None) -> None:
+    def __init__(self, spec: ProcessSpec, run_dir: Path, env: dict[str, str] | None = None,
+                 stdin: bool = False) -> None:
         self.spec = spec
         self.out_path = run_dir / f"{spec.name}.out"
         self.err_path = run_dir / f"{spec.name}.err"
         self._err = self.err_path.open("w")
-        self.proc = subprocess.Popen(spec.argv, stdin=subprocess.DEVNULL,
+        self.proc = subprocess.Popen(spec.argv,
+                                     stdin=subprocess.PIPE if stdin else subprocess.DEVNULL,
                                      stdout=subprocess.PIPE, stderr=self._err, text=True,
                                      start_new_session=True, env=env)
         self.pid = self.proc.pid
+        self.sent_signals: list[int] = []  # what the launcher sent it, in order
         self.messages: list[dict[str, Any]] = []  # JSON objects printed on stdout
         self._ready = threading.Event()
         self._reader = threading.Thread(target=self._read, name=f"read:{spec.name}",
@@ -334,8 +360,25 @@ class NodeProcess:
         if self.proc.poll() is None:
             try:
                 os.kill(self.pid, sig)
+                self.sent_signals.append(sig)
             except ProcessLookupError:
                 pass
+
+    def send_line(self, text: str) -> None:
+        """A line on its standard input (the target's start gate)."""
+        if self.proc.stdin is None:
+            raise LaunchError(f"node {self.spec.name!r} has no input pipe")
+        try:
+            self.proc.stdin.write(text + "\n")
+            self.proc.stdin.flush()
+        except (BrokenPipeError, OSError) as e:
+            raise LaunchError(self.failure(f"did not take its start line ({e})")) from None
+
+    @property
+    def ended_cleanly(self) -> bool:
+        """Exit code 0, or ended by a signal the launcher sent it (the dashboard's way)."""
+        code = self.proc.poll()
+        return code == 0 or (code is not None and code < 0 and -code in self.sent_signals)
 
     def wait(self, timeout_s: float) -> int | None:
         try:
@@ -344,8 +387,16 @@ class NodeProcess:
             return None
 
     def stop(self, grace_s: float) -> int:
-        """SIGINT, then SIGTERM, then SIGKILL, `grace_s` apart; the exit code."""
-        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+        """SIGINT (the dashboard: SIGTERM), then SIGTERM, then SIGKILL, `grace_s` apart; the
+        exit code."""
+        if self.proc.stdin is not None:
+            try:
+                self.proc.stdin.close()  # EOF: a target still waiting for its start gives up
+            except OSError:
+                pass
+        first = (signal.SIGTERM,) if self.spec.role == "host" else (signal.SIGINT,
+                                                                     signal.SIGTERM)
+        for sig in (*first, signal.SIGKILL):
             if self.proc.poll() is not None:
                 break
             self.signal(sig)
@@ -359,10 +410,12 @@ class NodeProcess:
 
 @dataclass
 class Outcome:
-    """How the run ended: per process its exit code and last JSON message, and what the
-    supervisor saw (dead nodes, the reason the run ended)."""
+    """How the run ended: per process its exit code, whether it ended cleanly (exit 0, or by
+    the launcher's signal) and its last JSON message, and what the supervisor saw (dead nodes,
+    the reason the run ended)."""
 
     exit_codes: dict[str, int]
+    clean: dict[str, bool]
     messages: dict[str, dict[str, Any] | None]
     events: list[str]
     reason: str
@@ -398,13 +451,19 @@ class Launcher:
             deadline = time.monotonic() + plan.options.ready_timeout_s
             rest = [p for p in plan.processes if p.role not in ("target", "host")]
             for spec in [plan.target, *rest]:
-                self.nodes[spec.name] = NodeProcess(spec, plan.run_dir, env)
+                self.nodes[spec.name] = NodeProcess(spec, plan.run_dir, env,
+                                                    stdin=spec.role == "target")
             # the others first: the target's READY says that it reached every one of them
-            for spec in [*rest, plan.target]:
+            # (a device node prints no READY: its first counts, which the target waits for,
+            # are its sign of life)
+            for spec in [*(p for p in rest if p.role != "device"), plan.target]:
                 try:
                     self.nodes[spec.name].wait_ready(deadline)
                 except LaunchError as e:
                     raise self._culprit(spec.name, e) from None
+            for spec in (p for p in rest if p.role == "device"):
+                if self.nodes[spec.name].returncode is not None:
+                    raise LaunchError(self.nodes[spec.name].failure("ended during the start"))
             for spec in (p for p in plan.processes if p.role == "host"):
                 self.nodes[spec.name] = NodeProcess(spec, plan.run_dir, env)
                 self.nodes[spec.name].wait_ready(deadline)
@@ -440,11 +499,12 @@ class Launcher:
                                                      self.plan.options.token,
                                                      rig=self.plan.rig.name,
                                                      timeout_s=timeout_s)
+            self.client.timeout_s = 1.0  # progress must not hold up the supervision
         return self.client
 
-    def start_run(self) -> int:
-        """START the target's run through External Mode; the tick it acked."""
-        return self.connect_client().start().tick
+    def start_run(self) -> None:
+        """Open the target's start gate: its run begins (every node is up by now)."""
+        self.nodes[self.plan.target.name].send_line("start")
 
     # ---- supervise
     def supervise(self, deadline_s: float | None = None) -> Outcome:
@@ -482,7 +542,8 @@ class Launcher:
                         f"{describe_exit(target.returncode)}")
         codes = self.stop(wait_for_others=not interrupted and target.returncode is not None)
         messages = {n: p.last_message for n, p in self.nodes.items()}
-        return Outcome(codes, messages, list(self.events), reason, interrupted)
+        clean = {n: p.ended_cleanly for n, p in self.nodes.items()}
+        return Outcome(codes, clean, messages, list(self.events), reason, interrupted)
 
     def _event(self, text: str) -> None:
         self.events.append(text)
@@ -530,3 +591,28 @@ def kill_process(node: NodeProcess, sig: int = signal.SIGKILL) -> None:
 def summarize_codes(outcome: Outcome, specs: Sequence[ProcessSpec]) -> list[str]:
     return [f"{s.name:<20} {s.role:<10} {describe_exit(outcome.exit_codes.get(s.name))}"
             for s in specs]
+
+
+def node_command(argv: Sequence[str]) -> int:
+    """`python -m brahma.hil.launcher COMMAND ARGS...`: run one `brahma` subcommand with only its
+    own module imported (the full CLI imports every command module, seconds of start-up per
+    node process); errors are printed as `brahma` prints them."""
+    import argparse
+    import importlib
+
+    if not argv:
+        print("usage: python -m brahma.hil.launcher COMMAND [ARGS...]", file=sys.stderr)
+        return 2
+    module = importlib.import_module(f"brahma.host.commands.{argv[0]}")
+    parser = argparse.ArgumentParser(prog="brahma")
+    module.register(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(list(argv))
+    try:
+        return int(args.func(args) or 0)
+    except BrahmaError as exc:
+        print(f"brahma {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(node_command(sys.argv[1:]))

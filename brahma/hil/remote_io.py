@@ -159,7 +159,9 @@ class CommandWatchdog:
         return event
 
     def check(self, tick: int, late: bool = False) -> WatchdogEvent | None:
-        new_tick = tick > self._last
+        """`late`: this tick runs late; the ticks since the previous check count with it (ticks
+        the executive skipped have passed in real time)."""
+        gap = tick - max(self._last, self.applied_tick)
         self._last = max(self._last, tick)
         if self.tripped:
             return None
@@ -168,11 +170,11 @@ class CommandWatchdog:
                 return None
             kind = "no_first_command"
         else:
-            if new_tick and tick > self.applied_tick:
+            if gap > 0:
                 if late:
-                    self._late += 1
+                    self._late += gap
                 else:
-                    self._counted += 1
+                    self._counted += gap
             if self._counted < self.limit_ticks:
                 return None
             kind = "trip"
@@ -180,6 +182,30 @@ class CommandWatchdog:
         event = WatchdogEvent(kind, tick, self.applied_tick, self.command_tick, self._late)
         self.events.append(event)
         return event
+
+
+class TickLateness:
+    """Whether a base tick runs late: more than one base period after its release (the
+    executive catching up after an overrun, running ticks faster than real time). Releases are
+    estimated as origin + tick P with origin = min(now - tick P) over the run, never after the
+    true one; as fast as possible no tick is ever late. One answer per tick (cached), so the
+    hooks that ask agree."""
+
+    def __init__(self, base_period_s: float) -> None:
+        self.period_ns = round(base_period_s * 1e9)
+        self._origin: int | None = None
+        self._tick, self._late = -1, False
+        self.late_ticks = 0
+
+    def __call__(self, tick: int) -> bool:
+        if tick == self._tick:
+            return self._late
+        origin = now_ns() - tick * self.period_ns
+        if self._origin is None or origin < self._origin:
+            self._origin = origin
+        self._tick, self._late = tick, origin - self._origin > self.period_ns
+        self.late_ticks += self._late
+        return self._late
 
 
 # ----------------------------------------------------------------------------- boards
@@ -350,7 +376,8 @@ class HybridCoupling:
     on it); the device's own load model is what its motor carries."""
 
     def __init__(self, boards: RigBoardSet, plant: PlantNode, state: PlantNodeState,
-                 base_period_s: float, window: int = 4) -> None:
+                 base_period_s: float, window: int = 4,
+                 lateness: TickLateness | None = None) -> None:
         if not len(boards.physical):
             raise ConfigError("hybrid coupling: the board set has no device channels")
         self.boards, self.plant, self.state = boards, plant, state
@@ -370,9 +397,17 @@ class HybridCoupling:
         self.dt = base_period_s
         self._history: deque[np.ndarray] = deque(maxlen=window + 1)
         self.last_angles = np.zeros(len(self.joints))  # device motor angles (rad)
+        self.lateness = lateness or TickLateness(base_period_s)
+        self._read_once = False
 
     def __call__(self, tick: int) -> None:
-        theta = self.boards.read_devices() * self.rad_per_count
+        # a late tick (catching up) holds the last reading: a device on its own clock cannot
+        # have sent a sample for it, and a read without one counts towards the stale limit
+        if self._read_once and self.lateness(tick):
+            theta = self.last_angles
+        else:
+            theta = self.boards.read_devices() * self.rad_per_count
+            self._read_once = True
         h = self._history
         h.append(theta)
         rate = (theta - h[0]) / (self.dt * (len(h) - 1)) if len(h) > 1 else np.zeros_like(theta)
@@ -403,6 +438,7 @@ class RemoteController:
                  *, controller_node: int, divisor: int,
                  base_period_s: float, watchdog_periods: int, policy: str = "stop",
                  sync_wait_s: float = 0.0, first_command_s: float = 2.0,
+                 lateness: TickLateness | None = None,
                  taps_names: tuple[str, ...] = ("reference", "measured_angle", "error",
                                                 "command", "dac_code", "counts")) -> None:
         if policy not in POLICIES:
@@ -445,9 +481,7 @@ class RemoteController:
         self.counts = {"frames_sent": 0, "commands": 0, "commands_late": 0, "bad_commands": 0,
                        "params_relayed": 0, "sync_timeouts": 0}
         self.events: list[dict[str, Any]] = []  # watchdog and E-stop events, as logged
-        self._period_ns = round(base_period_s * 1e9)
-        self._origin: int | None = None
-        self.late_ticks = 0  # ticks run more than a period after their release
+        self.lateness = lateness or TickLateness(base_period_s)
         self.log_event = None  # callable(dict) that records an event in the run log
 
     # ---- per base tick
@@ -459,7 +493,7 @@ class RemoteController:
                 newest = msg
         if newest is not None and newest.tick > self.watchdog.command_tick:
             self._apply(newest, tick)
-        event = self.watchdog.check(tick, self._late(tick))
+        event = self.watchdog.check(tick, self.lateness(tick))
         if event is not None:
             self._trip(event)
         self.boards.enforce()
@@ -469,18 +503,6 @@ class RemoteController:
         self._remote_taps[1].write(tick, t, held)
         if event is not None and self.policy == "stop":
             raise WatchdogTripError(self._describe(event))
-
-    def _late(self, tick: int) -> bool:
-        """Whether this tick runs more than a base period after its release (catching up).
-        Releases are estimated as origin + tick P, origin = min(now - tick P) over the run
-        (never after the true one; as fast as possible, no tick is ever late)."""
-        now = now_ns()
-        origin = now - tick * self._period_ns
-        if self._origin is None or origin < self._origin:
-            self._origin = origin
-        late = origin - self._origin > self._period_ns  # now - estimated release of tick
-        self.late_ticks += late
-        return late
 
     def _apply(self, msg: Any, tick: int) -> None:
         codes = msg.body.codes
@@ -600,7 +622,7 @@ class RemoteController:
         stats = self._commands.stats(self.controller_node)
         return {"counts": dict(self.counts), "rtt": self.rtt.summary(),
                 "command_delay_ticks": {str(k): v for k, v in sorted(self.delay_ticks.items())},
-                "late_ticks": self.late_ticks,
+                "late_ticks": self.lateness.late_ticks,
                 "watchdog": {"limit_ticks": self.watchdog.limit_ticks, "policy": self.policy,
                              "events": [e.as_dict() for e in self.watchdog.events]},
                 "controller_to_target": None if stats is None else stats.snapshot()}

@@ -21,7 +21,8 @@ Run as a process (what the launcher starts):
     python -m brahma.hil.rig_target --rig classical --listen tcp/127.0.0.1:7447 --token T \\
         --duration 10 --log target.mcap
 It prints {"ready": true, ...} on stdout once every node answered ({"ready": false, "error",
-"missing": [nodes]} and exit 2 if not), runs at once, sends STOP to the nodes at the end,
+"missing": [nodes]} and exit 2 if not), runs at once (--wait-start: once a line "start"
+comes on stdin, the launcher's start gate), sends STOP to the nodes at the end,
 prints its summary as one JSON line and exits 0 (completed or stopped) or 1 (fault: the
 watchdog, a stale device stream, ...). SIGINT/SIGTERM, or the launcher's death, stop it.
 """
@@ -52,11 +53,12 @@ from brahma.hil.remote_io import (
     HybridCoupling,
     RemoteController,
     RigBoardSet,
+    TickLateness,
     controller_link_report,
 )
 from brahma.hil.rig import Rig, load_rig
 from brahma.hil.scenario import Scenario
-from brahma.hil.schema import BROADCAST, AckStatus, Command, CommandCode, ParamWrite
+from brahma.hil.schema import BROADCAST, AckStatus, Command, CommandCode, ParamWrite, SensorsIn
 from brahma.hil.target import Target, TargetOptions, TargetResult
 from brahma.hil.target_external import TargetControl
 from brahma.hil.target_params import ParamsFile, load_params_file, param_specs
@@ -87,7 +89,7 @@ class RigTargetOptions:
     policy: str = "stop"
     sync_wait_s: float = 0.0
     device_mode: str = "free"
-    stale_after: int = 20
+    stale_after: int = 50  # on-time reads without a new device sample: stale
     first_command_s: float = 2.0
     ready_timeout_s: float = 30.0
     link_priority: int | None = 50  # SCHED_FIFO of the link's threads when rt is requested
@@ -140,6 +142,7 @@ class RigTarget:
                                       stale_after=options.stale_after,
                                       activate_timeout_s=options.ready_timeout_s)
             self.rc: RemoteController | None = None
+            self.lateness = TickLateness(scenario.base_period_s)  # shared by the hooks
             factory = self._remote_controller if self.remote else None
             self.control = TargetControl()
             self.target = Target(scenario, opt, hand=hand, params_file=params_file,
@@ -153,7 +156,8 @@ class RigTarget:
                 self.coupling = HybridCoupling(self.boards, self.target.plant,
                                                self.target.plant_task.state,
                                                scenario.base_period_s,
-                                               window=rig.controller_divisor)
+                                               window=rig.controller_divisor,
+                                               lateness=self.lateness)
                 ex.add_boundary_hook(self.coupling)
             if self.rc is not None:
                 ex.add_boundary_hook(self.rc.hook)
@@ -190,7 +194,8 @@ class RigTarget:
             target.add_tap, controller_node=self.ids[self.rig.controller],
             divisor=self.rig.controller_divisor, base_period_s=target.scenario.base_period_s,
             watchdog_periods=self.rig.watchdog_periods, policy=o.policy,
-            sync_wait_s=o.sync_wait_s, first_command_s=o.first_command_s)
+            sync_wait_s=o.sync_wait_s, first_command_s=o.first_command_s,
+            lateness=self.lateness)
         self.rc.log_event = self._log_event
         return self.rc  # type: ignore[return-value]
 
@@ -201,10 +206,19 @@ class RigTarget:
             writer.write_timing(event)
 
     def _final_records(self, status: RunStatus) -> None:
-        """Safe-state hook (the log is still open): the link's figures into the log."""
+        """Safe-state hook, after the outputs went to 0 V: STOP to every node at once (so none
+        takes the end for a lost target), then the link's figures into the log."""
+        self._stop_nodes()
         writer = self.target.log_writer
         if writer is not None:
             writer.write_timing({"kind": "link", **self.link_summary()})
+
+    def _stop_nodes(self) -> None:
+        try:
+            self.link.publish(COMMAND_TOPIC, Command(CommandCode.STOP, BROADCAST),
+                              tick=self._tick())
+        except Exception as e:  # the link may be gone; the nodes' timeouts take over
+            print(f"[target] STOP to the nodes not sent: {e}", file=self.out, flush=True)
 
     # ---- bringing the rig up
     def connect(self) -> None:
@@ -215,6 +229,8 @@ class RigTarget:
             self._connect_controller(deadline)
         try:
             self.boards.activate_devices()
+            if self.boards.device_dac is not None:
+                self.boards.device_dac.publish_sync()  # declares the publisher before the run
         except DeviceLinkError as e:
             joints = self.rig.joint_names
             missing = [device_process_name(self.rig, joints[j])
@@ -251,6 +267,8 @@ class RigTarget:
             raise NodeMissingError([name], f"controller node {name!r} did not acknowledge "
                                    f"parameters {sorted(sent.values())}")
         rc.skip_relayed()
+        # declare the sensor publisher now, not in the first tick (the node ignores tick -1)
+        self.link.publish(SENSORS_TOPIC, SensorsIn((0,) * len(self.rig.joint_names)), tick=-1)
 
     # ---- running
     @property
@@ -340,12 +358,8 @@ class RigTarget:
         """STOP to every node, then External Mode and the link closed; idempotent."""
         if self.link.closed:
             return
-        try:
-            self.link.publish(COMMAND_TOPIC, Command(CommandCode.STOP, BROADCAST),
-                              tick=self._tick())
-            time.sleep(0.05)  # let it leave before the session closes
-        except Exception:
-            pass
+        self._stop_nodes()  # again: a run that never started, or a STOP lost at the end
+        time.sleep(0.05)  # let it leave before the session closes
         self.server.close()
         self.link.close()
 
@@ -369,7 +383,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--sync-wait-s", type=float, default=0.0)
     p.add_argument("--first-command-s", type=float, default=2.0)
     p.add_argument("--device-mode", default="free")
-    p.add_argument("--stale-after", type=int, default=20)
+    p.add_argument("--stale-after", type=int, default=50)
     p.add_argument("--no-rt", action="store_true")
     p.add_argument("--afap", action="store_true")
     p.add_argument("--link-priority", type=lambda v: None if v == "none" else int(v),
@@ -378,6 +392,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--ready-timeout-s", type=float, default=30.0)
     p.add_argument("--params", type=Path, default=None)
     p.add_argument("--hand", type=Path, default=None)
+    p.add_argument("--wait-start", action="store_true",
+                   help="after READY, wait for a line 'start' on stdin before running")
     return p
 
 
@@ -405,6 +421,23 @@ def build(args: argparse.Namespace) -> RigTarget:
     return RigTarget(rig, options, hand=hand, params_file=params_file)
 
 
+def _start_gate(stop: threading.Event) -> bool:
+    """Wait for a line "start" on stdin; False on EOF or when `stop` is set."""
+    got = threading.Event()
+
+    def read() -> None:
+        for line in sys.stdin:
+            if line.strip() == "start":
+                got.set()
+                return
+        stop.set()
+
+    threading.Thread(target=read, name="start gate", daemon=True).start()
+    while not (got.is_set() or stop.wait(0.05)):
+        pass
+    return got.is_set()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     sys.setswitchinterval(0.0005)  # the loop thread gets the GIL back quickly
@@ -429,6 +462,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(json.dumps({"ready": True, "rig": rt.rig.name, "listen": args.listen,
                           "pid": os.getpid(), "joints": rt.rig.joint_names,
                           "physical": sorted(rt.devices)}), flush=True)
+        if args.wait_start and not _start_gate(stop):
+            print("rig target: no start line (stdin closed or a signal); not run",
+                  file=sys.stderr, flush=True)
+            print(json.dumps(rt.summary(), default=str), flush=True)
+            return 0
         rt.start(args.duration)
         while not stop.wait(0.05):
             rt.poll_statuses()

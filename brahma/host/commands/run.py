@@ -72,6 +72,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="hand parameter file (default: the built-in BRAHMA hand)")
     p.add_argument("--ready-timeout-s", type=_positive, default=60.0, metavar="S",
                    help="seconds for every node to come up (default 60)")
+    p.add_argument("--stale-after", type=int, default=50, metavar="N",
+                   help="device nodes: N on-time ticks without a sample is a stale stream "
+                        "(safe state; default 50)")
     p.add_argument("--no-report", action="store_true", help="skip the HTML report")
     p.set_defaults(func=run)
 
@@ -102,6 +105,8 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--params: no such file {args.params}")
     if args.hand is not None and not args.hand.is_file():
         raise UsageError(f"--hand: no such file {args.hand}")
+    if args.stale_after < 1:
+        raise UsageError(f"--stale-after: expected a positive count, got {args.stale_after}")
     if args.sync_wait_s < 0 or args.sync_wait_s >= 1:
         raise UsageError(f"--sync-wait-s: expected 0 <= S < 1, got {args.sync_wait_s}")
     rig = load_rig(args.rig)
@@ -112,7 +117,8 @@ def run(args: argparse.Namespace) -> int:
     options = LaunchOptions(token=token, duration_s=args.duration, headless=args.headless,
                             degrade=args.degrade, realtime=not args.afap, rt=not args.no_rt,
                             sync_wait_s=args.sync_wait_s, params=args.params, hand=args.hand,
-                            ready_timeout_s=args.ready_timeout_s)
+                            ready_timeout_s=args.ready_timeout_s,
+                            stale_after=args.stale_after)
     try:
         plan = plan_rig(rig, run_dir.resolve(), options)
     except ConfigError as e:
@@ -132,7 +138,12 @@ def run(args: argparse.Namespace) -> int:
         return 1
     url = plan.dashboard_url
     print(f"brahma run: all nodes up after {time.monotonic() - t0:.1f} s"
-          + (f"; dashboard: {url}" if url else "; headless"), file=out, flush=True)
+          + (f"; dashboard: {url}" if url else "; headless") + "; running", file=out,
+          flush=True)
+    try:
+        launcher.start_run()
+    except LaunchError as e:
+        print(f"brahma run: error: {e}", file=out, flush=True)
     outcome = launcher.supervise()
     facts = _facts(rig, plan, launcher, outcome, describe_exit, url)
     (run_dir / "summary.json").write_text(json.dumps(
@@ -153,7 +164,7 @@ def run(args: argparse.Namespace) -> int:
           + (f" ({target['fault']})" if target.get("fault") else "")
           + f"; log {run_dir / 'target.mcap'}"
           + (f"; report {report}" if report else ""), file=out, flush=True)
-    clean = all(c == 0 for c in outcome.exit_codes.values()) and bool(target.get("ok"))
+    clean = all(outcome.clean.values()) and bool(target.get("ok"))
     return 0 if clean and not outcome.interrupted else 1
 
 

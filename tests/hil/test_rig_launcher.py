@@ -1,0 +1,132 @@
+"""The launcher's plan (processes, ports, node ids, device channels) and its start-up errors,
+with short-lived stand-in processes; the real rigs run in test_rig_run.py."""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import replace
+
+import pytest
+
+from brahma.errors import ConfigError
+from brahma.hil.launcher import (
+    Launcher,
+    LaunchError,
+    LaunchOptions,
+    describe_exit,
+    device_channels,
+    node_ids,
+    plan_rig,
+    port_of,
+    resolve_endpoints,
+)
+from brahma.hil.rig import load_rig, parse_rig
+
+
+def test_plan_of_each_bundled_rig(tmp_path):
+    opts = LaunchOptions(token="tok", headless=False)
+    for name, roles in (("sil", ["target", "host"]),
+                        ("classical", ["target", "controller", "host"]),
+                        ("hybrid", ["target", "controller", "device", "host"]),
+                        ("prototyping", ["target", "controller", *["device"] * 4, "host"])):
+        plan = plan_rig(load_rig(name), tmp_path, opts)
+        assert [p.role for p in plan.processes] == roles, name
+        ports = [port_of(p.endpoint) for p in plan.processes]
+        assert len(set(ports)) == len(ports) and all(0 < p < 65536 for p in ports), name
+        target = plan.target.endpoint
+        for p in plan.processes:
+            argv = " ".join(p.argv)
+            if p.role in ("controller", "device", "host"):
+                assert target in argv, (name, p.name)  # everyone reaches the target
+            if p.role == "target":
+                assert "--wait-start" in argv and "--token tok" in argv
+        assert plan.dashboard_url.startswith("http://127.0.0.1:")
+
+
+def test_device_wiring(tmp_path):
+    hybrid, proto = load_rig("hybrid"), load_rig("prototyping")
+    assert device_channels(hybrid) == {"IV_theta5": 6}  # its index among the 12 joints
+    assert node_ids(hybrid) == {"target": 1, "controller": 2, "device_IV_theta5": 22}
+    assert device_channels(proto) == {f"IV_theta{k}": k - 3 for k in range(3, 7)}
+    plan = plan_rig(proto, tmp_path, LaunchOptions(token="t"))
+    devices = [p for p in plan.processes if p.role == "device"]
+    assert [p.name for p in devices] == [f"drive_IV.IV_theta{k}" for k in range(3, 7)]
+    assert [p.channel for p in devices] == [0, 1, 2, 3]
+    # the distal joint's light link needs a finer device substep than the others
+    sub = {p.joint: float(p.argv[p.argv.index("--substep-s") + 1]) for p in devices}
+    assert sub["IV_theta6"] < sub["IV_theta3"]
+    for p in devices:
+        argv = list(p.argv)
+        assert argv[argv.index("--channel") + 1] == str(p.channel)
+        assert argv[argv.index("--joint") + 1] == p.joint.split("_")[1]
+
+
+def test_fixed_ports_are_kept_and_auto_ports_avoid_them(tmp_path):
+    import tomllib
+
+    from brahma.hil.rig import RIGS_DIR
+    with (RIGS_DIR / "classical.toml").open("rb") as fh:
+        data = tomllib.load(fh)
+    data["nodes"]["target"]["endpoint"] = "tcp/127.0.0.1:47011"
+    rig = parse_rig(data)
+    endpoints, spare = resolve_endpoints(rig, extra=2)
+    assert endpoints["target"] == "tcp/127.0.0.1:47011"
+    ports = [port_of(e) for e in (*endpoints.values(), *spare)]
+    assert len(set(ports)) == len(ports) == 5
+
+
+def test_as_fast_as_possible_refuses_device_nodes(tmp_path):
+    with pytest.raises(ConfigError, match="device"):
+        plan_rig(load_rig("hybrid"), tmp_path, LaunchOptions(token="t", realtime=False))
+
+
+def _stand_in(plan, name, code):
+    """Replace a process's command by a Python one-liner."""
+    procs = tuple(replace(p, argv=(sys.executable, "-c", code)) if p.name == name else p
+                  for p in plan.processes)
+    return replace(plan, processes=procs)
+
+
+def test_a_node_that_fails_is_named_with_its_stderr(tmp_path):
+    plan = plan_rig(load_rig("classical"), tmp_path, LaunchOptions(token="t", grace_s=1.0,
+                                                                   ready_timeout_s=20))
+    plan = _stand_in(plan, "controller",
+                     "import sys; print('cannot reach the target: boom', file=sys.stderr); "
+                     "sys.exit(7)")
+    plan = _stand_in(plan, "target", "import time; time.sleep(30)")
+    launcher = Launcher(plan)
+    t0 = time.monotonic()
+    with pytest.raises(LaunchError) as exc:
+        launcher.start()
+    msg = str(exc.value)
+    assert "'controller'" in msg and "exit code 7" in msg and "boom" in msg
+    assert time.monotonic() - t0 < 15
+    # everything was stopped: the stand-in target too
+    assert launcher.nodes["target"].returncode is not None
+    assert (tmp_path / "controller.err").read_text().strip().endswith("boom")
+
+
+def test_a_missing_ready_line_times_out_naming_the_node(tmp_path):
+    plan = plan_rig(load_rig("sil"), tmp_path, LaunchOptions(token="t", grace_s=1.0,
+                                                             ready_timeout_s=1.5))
+    plan = _stand_in(plan, "target", "import time; print('not json', flush=True); "
+                     "time.sleep(30)")
+    with pytest.raises(LaunchError, match=r"'target'.*did not report READY in time"):
+        Launcher(plan).start()
+
+
+def test_the_target_blames_the_missing_node(tmp_path):
+    plan = plan_rig(load_rig("classical"), tmp_path, LaunchOptions(token="t", grace_s=1.0))
+    plan = _stand_in(plan, "controller", "import json, time; print(json.dumps({'ready': True})"
+                     ", flush=True); time.sleep(30)")
+    plan = _stand_in(plan, "target", "import json; print(json.dumps({'ready': False, "
+                     "'error': 'controller node did not answer a ping', "
+                     "'missing': ['controller']}), flush=True)")
+    with pytest.raises(LaunchError, match=r"node\(s\) \['controller'\] did not come up"):
+        Launcher(plan).start()
+
+
+def test_describe_exit():
+    assert describe_exit(None) == "running" and describe_exit(0) == "exit code 0"
+    assert describe_exit(-9) == "killed by SIGKILL"

@@ -1,0 +1,270 @@
+"""The target's command watchdog and remote controller task, in process: the watchdog rule in
+ticks (late ticks not counted), both policies, the E-stop hold, the parameter relay and the
+target's view of the loop. A stand-in link (one piece under test: `RemoteController`) feeds the
+commands; the real link and processes are in test_rig_lockstep.py and test_rig_kill.py."""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from brahma.errors import ConfigError
+from brahma.hil.remote_io import (
+    PARAMS_TOPIC,
+    SENSORS_TOPIC,
+    ZERO_CODE,
+    CommandWatchdog,
+    RemoteController,
+    RigBoardSet,
+    TickLateness,
+    WatchdogTripError,
+)
+from brahma.hil.scenario import Scenario
+from brahma.hil.schema import CommandCode, DacOut, ParamWrite, SensorsIn
+from brahma.hil.target_params import default_values, param_specs
+from brahma.io.encoder import EncoderModel
+from brahma.rt import ParamServer, TapSet
+
+M, D, W = 4, 4, 2
+JOINTS = ("IV_theta3", "IV_theta4", "IV_theta5", "IV_theta6")
+
+
+# ----------------------------------------------------------------------------- watchdog rule
+
+def test_trips_w_periods_after_the_last_command_was_applied():
+    wd = CommandWatchdog(W, D, first_command_ticks=100)
+    for t in range(0, 20):
+        if t % D == 1:  # a command for tick t-1 applied one tick later
+            wd.fed(t, t - 1)
+        assert wd.check(t) is None
+    # commands stop: the last one (of tick 16) was applied at tick 17
+    events = [(t, wd.check(t)) for t in range(20, 40)]
+    trips = [(t, e) for t, e in events if e is not None]
+    assert len(trips) == 1
+    t, e = trips[0]
+    assert t == 17 + W * D and (e.kind, e.applied_tick, e.command_tick) == ("trip", 17, 16)
+    assert wd.tripped
+
+
+def test_late_ticks_are_not_counted():
+    wd = CommandWatchdog(W, D, first_command_ticks=100)
+    wd.fed(10, 8)
+    late = {12, 13, 14}  # the target caught up over these
+    trip = next(t for t in range(11, 40) if wd.check(t, late=t in late) is not None)
+    assert trip == 10 + W * D + len(late)
+    assert wd.events[-1].late_ticks == len(late)
+
+
+def test_no_first_command_and_resume():
+    wd = CommandWatchdog(W, D, first_command_ticks=50)
+    assert all(wd.check(t) is None for t in range(50))
+    e = wd.check(50)
+    assert e is not None and e.kind == "no_first_command" and e.applied_tick == -1
+    assert wd.check(51) is None  # one event per trip
+    r = wd.fed(60, 59)
+    assert r is not None and r.kind == "resume" and not wd.tripped
+    assert wd.check(60 + W * D - 1) is None and wd.check(60 + W * D).kind == "trip"
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.integers(0, 3), min_size=1, max_size=60), st.integers(1, 3))
+def test_never_trips_while_commands_come_in_time(gaps, periods):
+    """Commands at most W*D - 1 ticks apart never trip it; a gap of W*D always does."""
+    wd = CommandWatchdog(periods, D, first_command_ticks=10)
+    t = 0
+    wd.fed(0, 0)
+    for g in gaps:
+        step = 1 + g * (periods * D - 1) // 3  # 1 .. W*D - 1
+        for k in range(t + 1, t + step):
+            assert wd.check(k) is None
+        t += step
+        wd.fed(t, t)
+        assert wd.check(t) is None
+    trip = next(k for k in range(t + 1, t + 100) if wd.check(k) is not None)
+    assert trip == t + periods * D
+
+
+def test_bad_arguments():
+    with pytest.raises(ConfigError, match="watchdog"):
+        CommandWatchdog(0, D, 10)
+
+
+def test_lateness_estimate():
+    late = TickLateness(1e-3)
+    assert late(0) is False
+    # as fast as possible: ticks run early, never late
+    assert not any(late(k) for k in range(1, 50))
+    assert late.late_ticks == 0
+
+
+# ----------------------------------------------------------------------------- remote controller
+
+@dataclass
+class Msg:
+    body: Any
+    tick: int
+    seq: int = 0
+    stamp_ns: int = 0
+    node_id: int = 2
+
+
+class FakeInbox:
+    def __init__(self) -> None:
+        self.q: deque = deque()
+
+    def poll(self):
+        return self.q.popleft() if self.q else None
+
+    def wait(self, timeout_s):
+        return self.poll()
+
+    def drain(self):
+        out = list(self.q)
+        self.q.clear()
+        return out
+
+    def stats(self, node):
+        return None
+
+
+class FakeLink:
+    """Records what is published; `inboxes[topic]` feed the task."""
+
+    def __init__(self) -> None:
+        self.inboxes: dict[str, FakeInbox] = {}
+        self.sent: list[tuple[str, Any, int]] = []
+
+    def subscribe(self, topic, kind=None, *, callback=None, queue_size=None):
+        return self.inboxes.setdefault(topic, FakeInbox())
+
+    def publish(self, topic, body, *, tick):
+        self.sent.append((topic, body, tick))
+        return Msg(body, tick, len(self.sent), 0)
+
+
+def make(policy="stop", first_command_s=1.0):
+    link = FakeLink()
+    encoder = EncoderModel(500, 4, 19.0)
+    boards = RigBoardSet(M, encoder)
+    boards.bring_up()
+    params = ParamServer()
+    sc = Scenario(fingers="IV")
+    for name, spec in param_specs(M).items():
+        params.declare(name, spec, default_values(sc, JOINTS, np.zeros((M, 3 * M)))[name])
+    taps = TapSet()
+    for n in ("reference", "measured_angle", "error", "command", "dac_code", "counts"):
+        taps.add(n, (M,), capacity=4096)
+
+    def add_tap(name, shape, unit, doc):
+        return taps.add(name, shape, capacity=4096)
+
+    rc = RemoteController(link, boards, params, taps, encoder, add_tap, controller_node=2,
+                          divisor=D, base_period_s=1e-3, watchdog_periods=W, policy=policy,
+                          first_command_s=first_command_s)
+    return rc, link, boards, taps, params
+
+
+def tick(rc, link, t, answer, codes=3000):
+    """One base tick as the executive runs it: the hook, then (controller ticks) the step;
+    `answer`: the node's command for frame t-1 arrives before tick t."""
+    if answer and t >= 1 and (t - 1) % D == 0:
+        link.inboxes["ctl/dac"].q.append(Msg(DacOut((codes,) * M), t - 1))
+    rc.hook(t)
+    if t % D == 0:
+        rc.step(t, t * 1e-3)
+
+
+def test_commands_reach_the_pins_and_the_sensor_frames_go_out():
+    rc, link, boards, taps, _ = make()
+    for t in range(0, 40):
+        tick(rc, link, t, answer=True)
+    frames = [(b, k) for topic, b, k in link.sent if topic == SENSORS_TOPIC]
+    assert [k for _, k in frames] == list(range(0, 40, D))
+    assert all(isinstance(b, SensorsIn) and len(b.counts) == M for b, _ in frames)
+    assert np.all(boards.dac_codes() == 3000)
+    assert rc.counts["commands"] == 10 and rc.delay_ticks == {1: 10}
+    ct = taps["command_tick"].read_since(0)
+    assert ct.values[ct.ticks == 2][0] == 0 and ct.values[ct.ticks == 39][0] == 36
+    assert taps["safe_hold"].read_since(0).values.max() == 0
+
+
+def test_stop_policy_zeroes_the_pins_and_ends_the_run_at_the_rule_tick():
+    rc, link, boards, taps, _ = make("stop")
+    for t in range(0, 21):
+        tick(rc, link, t, answer=True)
+    assert np.all(boards.dac_codes() == 3000)
+    applied = rc.watchdog.applied_tick  # 17: the command of tick 16
+    with pytest.raises(WatchdogTripError, match="outputs at 0 V from tick") as exc:
+        for t in range(21, 60):
+            tick(rc, link, t, answer=False)
+    trip = int(str(exc.value).rsplit("tick ", 1)[1])
+    assert trip == applied + W * D
+    assert np.all(boards.dac_codes() == ZERO_CODE)
+    hold = taps["safe_hold"].read_since(0)
+    assert hold.values[hold.ticks == trip][0] == 1 and hold.values[hold.ticks < trip].max() == 0
+    assert rc.events[-1]["event"] == "trip" and rc.events[-1]["applied_tick"] == applied
+
+
+def test_degrade_policy_holds_0v_and_resumes_with_the_commands():
+    rc, link, boards, taps, _ = make("degrade")
+    for t in range(0, 21):
+        tick(rc, link, t, answer=True)
+    for t in range(21, 41):
+        tick(rc, link, t, answer=False)
+        if t >= 17 + W * D:
+            assert np.all(boards.dac_codes() == ZERO_CODE), t
+    assert rc.watchdog.tripped
+    for t in range(41, 50):
+        tick(rc, link, t, answer=True, codes=2500)
+    assert not rc.watchdog.tripped and np.all(boards.dac_codes() == 2500)
+    kinds = [e["event"] for e in rc.events]
+    assert kinds == ["trip", "resume"]
+    hold = taps["safe_hold"].read_since(0)
+    assert hold.values[(hold.ticks >= 25) & (hold.ticks < 41)].min() == 1
+    assert hold.values[hold.ticks >= 42].max() == 0
+
+
+def test_estop_hold_and_relay():
+    rc, link, boards, _, _ = make()
+    for t in range(0, 12):
+        tick(rc, link, t, answer=True)
+    rc.hold = True
+    tick(rc, link, 12, answer=True)  # a controller tick: the hold takes effect here
+    assert np.all(boards.dac_codes() == ZERO_CODE)
+    for t in range(13, 30):
+        tick(rc, link, t, answer=True)
+        assert np.all(boards.dac_codes() == ZERO_CODE)
+    rc.hold = False
+    for t in range(30, 40):
+        tick(rc, link, t, answer=True)
+    assert np.all(boards.dac_codes() == 3000)
+    cmds = [b.command for topic, b, _ in link.sent if topic == "command"]
+    assert cmds == [CommandCode.ESTOP, CommandCode.RESET]
+
+
+def test_parameter_changes_are_relayed_with_their_tick():
+    rc, link, _, _, params = make()
+    params.request("reference.t0", 1.25)
+    params.apply_pending(7)
+    for t in range(0, 12):
+        tick(rc, link, t, answer=True)
+    relayed = [(b, k) for topic, b, k in link.sent if topic == PARAMS_TOPIC]
+    assert len(relayed) == 1
+    body, k = relayed[0]
+    assert isinstance(body, ParamWrite) and body.name == "reference.t0" and k == 7
+    assert float(body.value) == 1.25
+
+
+def test_a_command_of_the_wrong_size_is_not_applied():
+    rc, link, boards, _, _ = make()
+    rc.hook(0)
+    rc.step(0, 0.0)
+    link.inboxes["ctl/dac"].q.append(Msg(DacOut((3000,) * (M + 1)), 0))
+    rc.hook(1)
+    assert rc.counts["bad_commands"] == 1 and np.all(boards.dac_codes() == ZERO_CODE)
