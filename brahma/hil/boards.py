@@ -36,10 +36,9 @@ class SimBoardSet:
         j = np.arange(n_joints)
         self._dac_split = _split(j, SimIp220.n_channels)
         self._quad_split = _split(j, SimIpQuadrature.n_channels)
-        # per counter board: (joint, channel) pairs as Python ints, for the per-channel setter
-        self._shafts = [[(int(k), int(c)) for k, c in zip(range(sel.start, sel.stop), ch,
-                                                          strict=True)]
-                        for sel, ch in self._quad_split]
+        # per counter board: its joints and channels (None: all four, in order)
+        self._shafts = [(sel, None if ch.tolist() == list(range(SimIpQuadrature.n_channels))
+                         else ch) for sel, ch in self._quad_split]
         self._counts = np.zeros(n_joints, dtype=np.int64)
         self._volts = np.zeros(n_joints)
 
@@ -108,10 +107,8 @@ class SimBoardSet:
 
     def set_motor_angles(self, angles: np.ndarray) -> None:
         """The motor-shaft angle each encoder sees (rad)."""
-        values = angles.tolist()
-        for board, pairs in zip(self.quads, self._shafts, strict=True):
-            for j, c in pairs:
-                board.set_shaft_angle(c, values[j])
+        for board, (sel, ch) in zip(self.quads, self._shafts, strict=True):
+            board.set_shaft_angles(angles[sel], ch)
 
 
 def _split(joints: np.ndarray, per_board: int) -> list[tuple[slice, np.ndarray]]:

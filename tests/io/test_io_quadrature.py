@@ -200,3 +200,53 @@ def test_controller_side_needs_active():
                  q.clear_index):
         with pytest.raises(LifecycleError):
             call()
+
+
+def test_the_vector_shaft_setter_equals_one_call_per_channel():
+    """Random walks crossing index pulses on channels with different encoders and index modes,
+    random channel subsets in random order, counters reset and index re-armed now and then:
+    every reading of the vector form equals the per-channel form's, bit for bit."""
+    encs = [ENC, EncoderModel(512, 4, 5.0), EncoderModel(100, 2, 1.0), EncoderModel(3, 1, 2.0)]
+    modes = ["latch", "reset", "off", "reset"]
+    per, vec = (SimIpQuadrature(encs) for _ in range(2))
+    rng = np.random.default_rng(11)
+    angles = rng.uniform(-10, 10, 4)
+    for c, a in enumerate(angles.tolist()):
+        per.set_shaft_angle(c, a)
+    vec.set_shaft_angles(angles)  # all channels
+    for q in (per, vec):
+        q.configure({"index_mode": modes})
+        q.activate()
+    latched = 0
+    for step in range(3000):
+        n = int(rng.integers(1, 5))
+        ch = rng.permutation(4)[:n]
+        angles[ch] += rng.normal(0, 2.0, n) * rng.choice([1e-3, 1.0, 5.0], n)
+        for c in ch.tolist():
+            per.set_shaft_angle(c, float(angles[c]))
+        vec.set_shaft_angles(angles[ch], ch)
+        assert per.read_counts().tolist() == vec.read_counts().tolist(), step
+        a, b = per.read_index(), vec.read_index()
+        assert a.seen.tolist() == b.seen.tolist() and np.array_equal(a.latched_counts,
+                                                                     b.latched_counts), step
+        latched += int(a.seen.sum())
+        if step % 7 == 0:
+            for q in (per, vec):
+                q.clear_index()
+        if step % 101 == 0:
+            for q in (per, vec):
+                q.reset_counts([1, 3])
+    assert latched > 1000  # the walks crossed index pulses on the armed channels
+
+
+def test_the_vector_shaft_setter_checks_like_the_scalar_one():
+    q = board()
+    with pytest.raises(ValueRangeError, match="not finite"):
+        q.set_shaft_angles([0.0, float("nan")], [0, 1])
+    with pytest.raises(ValueRangeError):
+        q.set_shaft_angles([0.0, 1.0], [0, 1, 2])  # one angle per channel
+    with pytest.raises(IndexError):
+        q.set_shaft_angles([0.0, 1.0], [0, 4])
+    with pytest.raises(IndexError, match="repeats"):
+        q.set_shaft_angles([0.0, 1.0], [2, 2])
+    assert q.read_counts().tolist() == [0, 0, 0, 0]  # a refused call moved nothing

@@ -10,11 +10,13 @@ from brahma.io import _checks
 from brahma.io.counter import to_register
 from brahma.io.encoder import EncoderModel, angle_to_counts
 from brahma.io.quadrature import QuadratureBoard
+from brahma.model.sensors import floor_cells
 
 
 class SimIpQuadrature(QuadratureBoard):
     """Simulated IP-Quadrature. Plant side: `set_shaft_angle(channel, angle_rad)`, the motor
-    shaft angle that channel's encoder sees. The encoder's absolute count is
+    shaft angle that channel's encoder sees, or `set_shaft_angles(angles_rad, channels)` for
+    several channels in one call (the same result). The encoder's absolute count is
     `angle_to_counts(angle)`; its index pulse is at every transition between absolute counts
     m*C - 1 and m*C (C = counts per motor turn), in either direction. The shaft is tracked in
     every state; the counter counts (and sees index pulses) only while active.
@@ -35,6 +37,8 @@ class SimIpQuadrature(QuadratureBoard):
         self._armed = np.zeros(n, dtype=bool)
         self._seen = np.zeros(n, dtype=bool)
         self._latched = np.zeros(n, dtype=np.int64)
+        self._rad_per_count = np.array([e.rad_per_count for e in encs])
+        self._per_turn = np.array([e.counts_per_motor_turn for e in encs], dtype=np.int64)
 
     def set_shaft_angle(self, channel: int, angle_rad: float) -> None:
         who = f"{self.name}.set_shaft_angle"
@@ -43,6 +47,25 @@ class SimIpQuadrature(QuadratureBoard):
                                                                           "rad")[0]))
         if self._armed[ch]:
             self._index(ch, int(self._absolute[ch]), new)
+        self._absolute[ch] = new
+
+    def set_shaft_angles(self, angles_rad: np.ndarray | Sequence[float],
+                         channels: Sequence[int] | np.ndarray | None = None) -> None:
+        """The shaft angles of several channels (None: all, in channel order), as one
+        `set_shaft_angle` per channel, in one vectorized pass (the plant's every tick; the
+        scalar form stays the reference, `tests/io/test_io_quadrature.py` holds them equal)."""
+        who = f"{self.name}.set_shaft_angles"
+        ch = _checks.select_channels(who, channels, self.n_channels)
+        angles = _checks.finite_values(who, angles_rad, ch.size, "rad")
+        new = floor_cells(angles, self._rad_per_count[ch])  # angle_to_counts, per channel
+        armed = self._armed[ch]
+        if armed.any():  # `_index`, for every channel at once
+            old, c = self._absolute[ch], self._per_turn[ch]
+            up = new > old
+            m = old // c + up  # up: smallest m with m*c > old; else the largest m*c <= old
+            crossed = armed & np.where(up, m * c <= new, m * c > new)
+            for i in np.flatnonzero(crossed).tolist():
+                self._crossed(int(ch[i]), int(m[i]) * int(c[i]))
         self._absolute[ch] = new
 
     def _index(self, ch: int, old: int, new: int) -> None:
@@ -54,13 +77,16 @@ class SimIpQuadrature(QuadratureBoard):
         else:
             m = old // c  # largest m with m*c <= old
             crossed = m * c > new
-        if not crossed:
-            return
-        self._latched[ch] = to_register(m * c - self._zero[ch], self.counter_bits)
+        if crossed:
+            self._crossed(ch, m * c)
+
+    def _crossed(self, ch: int, at: int) -> None:
+        """The index pulse at absolute count `at`: latch the count, disarm, reset if so set."""
+        self._latched[ch] = to_register(at - self._zero[ch], self.counter_bits)
         self._seen[ch] = True
         self._armed[ch] = False
         if self.params["index_mode"][ch] == "reset":
-            self._zero[ch] = m * c
+            self._zero[ch] = at
 
     def _on_activate(self) -> None:
         self._zero[:] = self._absolute
