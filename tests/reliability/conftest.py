@@ -52,10 +52,11 @@ def pytest_runtest_logreport(report):
 
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def ext_target():
-    """`brahma target --ext` (fingers III, no RT settings) in its own process for this session;
-    its stderr is kept (`.stderr()`), for the logged rejections."""
+    """`brahma target --ext` (fingers III, no RT settings) in its own process for one test
+    module (not the session: its 1 kHz loop would load the machine for every later test); its
+    stderr is kept (`.stderr()`), for the logged rejections."""
     from brahma.hil.target_external import TargetProcess
 
     with TargetProcess(EXT_TOKEN, "--no-rt", "--duration", "600", "--fingers", "III",
@@ -63,7 +64,7 @@ def ext_target():
         yield proc
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def ext_client(ext_target):
     """An admin client (with the token) of `ext_target`, once the run is past tick 700 (after
     the Eq. 4.17 step at 0.5 s)."""
