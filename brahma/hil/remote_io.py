@@ -130,14 +130,20 @@ class CommandWatchdog:
     the start timeout) or None. It trips at the W*D-th tick after the newest command's that ran
     on time: a tick run late (the executive catching up after an overrun, faster than real time)
     is not counted, since no command could have arrived for it; with no late tick between, that
-    is the tick applied_tick + W*D. After a trip only `fed` re-arms it (the degrade policy)."""
+    is the tick applied_tick + W*D. A target that stays late cannot put it off for ever: it
+    also trips once `hard_limit_s` of real time (default 4 W D base periods) passed since the
+    command was applied. After a trip only `fed` re-arms it (the degrade policy)."""
 
-    def __init__(self, periods: int, divisor: int, first_command_ticks: int) -> None:
+    def __init__(self, periods: int, divisor: int, first_command_ticks: int,
+                 base_period_s: float = 1e-3, hard_limit_s: float | None = None) -> None:
         if periods < 1 or divisor < 1 or first_command_ticks < 1:
             raise ConfigError(f"watchdog: periods, divisor and first_command_ticks must be "
                               f">= 1, got {periods}, {divisor}, {first_command_ticks}")
         self.limit_ticks = periods * divisor
         self.first_command_ticks = first_command_ticks
+        limit_s = 4 * self.limit_ticks * base_period_s if hard_limit_s is None else hard_limit_s
+        self.hard_limit_ns = round(limit_s * 1e9)
+        self._applied_ns = 0
         self.applied_tick = -1
         self.command_tick = -1
         self.tripped = False
@@ -146,8 +152,9 @@ class CommandWatchdog:
         self._late = 0  # late ticks since then
         self._last = -1  # the last tick checked
 
-    def fed(self, tick: int, command_tick: int) -> WatchdogEvent | None:
-        """A command (of `command_tick`) was applied at `tick`; a "resume" event after a trip."""
+    def fed(self, tick: int, command_tick: int, now_ns: int = 0) -> WatchdogEvent | None:
+        """A command (of `command_tick`) was applied at `tick` (at clock `now_ns`); a "resume"
+        event after a trip."""
         event = None
         if self.tripped:
             self.tripped = False
@@ -155,12 +162,13 @@ class CommandWatchdog:
                                   self._late)
             self.events.append(event)
         self.applied_tick, self.command_tick = tick, command_tick
+        self._applied_ns = now_ns
         self._counted = self._late = 0
         return event
 
-    def check(self, tick: int, late: bool = False) -> WatchdogEvent | None:
+    def check(self, tick: int, late: bool = False, now_ns: int = 0) -> WatchdogEvent | None:
         """`late`: this tick runs late; the ticks since the previous check count with it (ticks
-        the executive skipped have passed in real time)."""
+        the executive skipped have passed in real time). `now_ns`: the clock of `fed`'s."""
         gap = tick - max(self._last, self.applied_tick)
         self._last = max(self._last, tick)
         if self.tripped:
@@ -175,7 +183,8 @@ class CommandWatchdog:
                     self._late += gap
                 else:
                     self._counted += gap
-            if self._counted < self.limit_ticks:
+            if (self._counted < self.limit_ticks
+                    and now_ns - self._applied_ns < self.hard_limit_ns):
                 return None
             kind = "trip"
         self.tripped = True
@@ -452,7 +461,8 @@ class RemoteController:
         m = boards.n_joints
         self.m = m
         self.watchdog = CommandWatchdog(watchdog_periods, divisor,
-                                        max(1, round(first_command_s / base_period_s)))
+                                        max(1, round(first_command_s / base_period_s)),
+                                        base_period_s)
         self.rad_per_count = encoder.rad_per_count / encoder.gear_ratio  # joint side
         self._unwrap = CountsUnwrapper(m)
         self._first = True
@@ -493,7 +503,7 @@ class RemoteController:
                 newest = msg
         if newest is not None and newest.tick > self.watchdog.command_tick:
             self._apply(newest, tick)
-        event = self.watchdog.check(tick, self.lateness(tick))
+        event = self.watchdog.check(tick, self.lateness(tick), now_ns())
         if event is not None:
             self._trip(event)
         self.boards.enforce()
@@ -520,7 +530,7 @@ class RemoteController:
         self.counts["commands"] += 1
         if d > self.divisor:
             self.counts["commands_late"] += 1
-        event = self.watchdog.fed(tick, msg.tick)
+        event = self.watchdog.fed(tick, msg.tick, arrival)
         if event is not None:
             self.boards.release("watchdog")
             self._record(event.as_dict() | {"policy": self.policy,

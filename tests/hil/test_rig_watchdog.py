@@ -55,10 +55,21 @@ def test_trips_w_periods_after_the_last_command_was_applied():
 def test_late_ticks_are_not_counted():
     wd = CommandWatchdog(W, D, first_command_ticks=100)
     wd.fed(10, 8)
-    late = {12, 13, 14}  # the target caught up over these
+    late = {12, 13, 14}  # the target caught up over these (in no time: now_ns stays 0)
     trip = next(t for t in range(11, 40) if wd.check(t, late=t in late) is not None)
     assert trip == 10 + W * D + len(late)
     assert wd.events[-1].late_ticks == len(late)
+
+
+def test_a_target_that_stays_late_still_trips_in_real_time():
+    wd = CommandWatchdog(W, D, first_command_ticks=100, base_period_s=1e-3)
+    wd.fed(10, 8, now_ns=0)
+    ms = 1_000_000
+    # every tick late (the target never catches up), real time going on at 1 ms per tick
+    trip = next(t for t in range(11, 200)
+                if wd.check(t, late=True, now_ns=(t - 10) * ms) is not None)
+    assert trip == 10 + 4 * W * D  # the hard limit: 4 W D base periods of real time
+    assert wd.events[-1].late_ticks == 4 * W * D
 
 
 def test_no_first_command_and_resume():

@@ -12,7 +12,7 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-from brahma.errors import ConfigError, UsageError
+from brahma.errors import BrahmaError, ConfigError, UsageError
 
 _DESCRIPTION = """\
 Run a rig for the reference scenario (the servo of fingers III, IV, V against the steps of
@@ -141,8 +141,9 @@ def run(args: argparse.Namespace) -> int:
           + (f"; dashboard: {url}" if url else "; headless") + "; running", file=out,
           flush=True)
     try:
+        launcher.connect_client(timeout_s=30.0)  # the progress lines' client, before the run
         launcher.start_run()
-    except LaunchError as e:
+    except (LaunchError, BrahmaError) as e:
         print(f"brahma run: error: {e}", file=out, flush=True)
     outcome = launcher.supervise()
     facts = _facts(rig, plan, launcher, outcome, describe_exit, url)
