@@ -31,3 +31,9 @@ def timing(result: RunResult) -> dict[str, Any]:
                     "latency_max_us": r.latency.max_s * 1e6}
         out[r.name] = row
     return out
+
+
+def slug(label: str) -> str:
+    """A file-name form of a run's label."""
+    return "".join(c if c.isalnum() else "_" for c in label).strip("_").replace("__", "_")
+

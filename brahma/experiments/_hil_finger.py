@@ -31,12 +31,11 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
 from brahma.experiments._hil_device import DeviceProcess, DeviceSpec
-from brahma.experiments._hil_signals import TestSignals
 from brahma.hil.boards import SimBoardSet
 from brahma.hil.gain import GainDesign, design_gain
 from brahma.hil.plant_node import PlantNode, PlantNodeState
@@ -65,6 +64,12 @@ PHYSICAL = "IV_theta5"
 EXECUTIVE_MODES = ("synchronous", "multitask")
 
 
+class References(Protocol):
+    """Joint references on a time grid: (len(t), 4) rad (e.g. `_hil_signals.TestSignals`)."""
+
+    def sampled(self, t: np.ndarray) -> np.ndarray: ...
+
+
 @dataclass(frozen=True)
 class FingerSetup:
     """What every H3/H4 run shares: the plant, the gain and the test signals."""
@@ -72,7 +77,7 @@ class FingerSetup:
     plant: PlantModel
     design: GainDesign
     encoder: EncoderModel
-    signals: TestSignals
+    signals: References
 
     @property
     def joints(self) -> tuple[str, ...]:
@@ -83,7 +88,7 @@ class FingerSetup:
         return self.joints.index(PHYSICAL)
 
 
-def finger_setup(hand: HandModel, signals: TestSignals) -> FingerSetup:
+def finger_setup(hand: HandModel, signals: References) -> FingerSetup:
     plant = build_plant(hand, FINGER, coupling="flexible", armature="reduced")
     return FingerSetup(plant, design_gain(hand, FINGER, "nominal"),
                        EncoderModel.from_actuator(hand.actuator), signals)

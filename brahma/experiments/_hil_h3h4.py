@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from brahma.experiments import _hil_plots as plots
-from brahma.experiments._hil_common import progress, timing
+from brahma.experiments._hil_common import progress, slug, timing
 from brahma.experiments._hil_device import DeviceSpec
 from brahma.experiments._hil_finger import (
     BASE_HZ,
@@ -45,6 +45,7 @@ class FingerConfig:
     signal_scale: float = 1.0
     device_seed: int = 0
     extra_runs: bool = True  # the decomposition runs (nominal unit, one thread, real time)
+    rig_window_s: float | None = 3.0  # H3/H4 on the rig's processes (None: not run)
 
 
 def run_specs(cfg: FingerConfig) -> list[RunSpec]:
@@ -66,10 +67,6 @@ def run_specs(cfg: FingerConfig) -> list[RunSpec]:
                   RunSpec("hybrid (nominal unit), separate tasks", "multitask", True,
                           dev("free", "nominal"))]
     return specs
-
-
-def slug(label: str) -> str:
-    return "".join(c if c.isalnum() else "_" for c in label).strip("_").replace("__", "_")
 
 
 def device_clock(run: FingerRun) -> tuple[int, int] | None:

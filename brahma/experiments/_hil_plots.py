@@ -218,3 +218,35 @@ def lag_sources_figure(runs: Sequence[FingerRun], breakdown: Mapping[str, Mappin
     _finish(ax[2], "", "behind the classical HIL (ms)")
     ax[2].set_xlabel("ms")
     return fig
+
+
+def rig_figure(t: np.ndarray, base: np.ndarray, traces: Mapping[str, np.ndarray],
+               ref: np.ndarray):
+    """theta4 and theta5 of each rig run against the in-process baseline, with a zoom on
+    theta5's first rise."""
+    plt = _plt()
+    fig, ax = plt.subplots(2, 2, figsize=(13, 6), layout="constrained",
+                           gridspec_kw={"width_ratios": [2.2, 1]})
+    rise = t[np.argmax(ref[:, 2] > 0.5 * ref[:, 2].max())]
+    styles = ("--", "-.", ":")
+    for row, j in enumerate((1, 2)):
+        for col in (0, 1):
+            a = ax[row, col]
+            a.plot(t, ref[:, j], color="tab:blue", lw=0.9, ls=":", label="reference")
+            a.plot(t, base[:, j], color="k", lw=1.4, label="in process, synchronous")
+            for (label, q), st in zip(traces.items(), styles, strict=False):
+                a.plot(t, q[:, j], ls=st, lw=1.3, label=label)
+            _finish(a, f"{JOINT_LABELS[j]} (rad)")
+        ax[row, 1].set_xlim(rise - 0.01, rise + 0.01)
+        sel = (t >= rise - 0.01) & (t <= rise + 0.01)
+        lo, hi = np.nanmin(base[sel, j]), np.nanmax(base[sel, j])
+        pad = 0.2 * max(hi - lo, 1e-4)
+        ax[row, 1].set_ylim(lo - pad, hi + pad)
+    ax[0, 0].legend(fontsize=7, loc="upper right")
+    ax[0, 0].set_title("the rig's processes (brahma run) vs the in-process classical run",
+                       fontsize=10)
+    ax[0, 1].set_title("zoom: ±10 ms around θ5's half rise", fontsize=10)
+    ax[1, 0].set_xlabel("time (s)")
+    ax[1, 1].set_xlabel("time (s)")
+    return fig
+

@@ -37,6 +37,7 @@ HEADINGS = {
     "H1": "## H1: motor model in real time (Fig. 5.7-5.10)",
     "H2": "## H2: simulated and physical motor, simultaneously (Fig. 5.13-5.19)",
     "H3_H4": "## H3 and H4: classical and hybrid HIL of one finger (Fig. 5.21-5.27)",
+    "rig": "### H3 and H4 on the rig's processes (`brahma run`)",
 }
 
 
@@ -288,6 +289,49 @@ def _lag_sources(out: ExperimentOutput, runs: dict[str, Any]) -> None:
     out.text("\n\n".join(text))
 
 
+def rig(out: ExperimentOutput, m: dict[str, Any]) -> None:
+    r = m["reference"]
+    out.text(
+        "The same finger on the rig as processes: the controller on its own controller node "
+        "(the thesis's control hardware) and, in the hybrid rig, θ5's actuator on a device node "
+        "coupled by the rig's own hybrid coupling (`brahma.hil.remote_io`), each `brahma run` "
+        "with the bundled rig reduced to finger IV. The rig's target plays the target's own "
+        f"references, so the reference here is its half-wave sine ({r['omega']} rad/s from "
+        f"t = {r['t0']} s, amplitudes {r['amplitude']} rad), and the comparison is with the "
+        "in-process classical run in the synchronous scheduling for that reference.")
+    rows = []
+    for label, x in m["runs"].items():
+        lag = x["lag_ms"] or {}
+        rows.append([label, " ".join(x["options"]) or "-", x["exit_code"],
+                     x["watchdog_events"], x["compared_ticks"],
+                     *[_f(lag.get(j)) for j in ("theta3", "theta4", "theta5", "theta6")],
+                     _f(x["max_abs_difference_rad"])])
+    out.table(["rig run", "options", "exit", "watchdog events", "ticks compared",
+               "lag θ3 (ms)", "lag θ4", "lag θ5", "lag θ6", "max |Δθ| (rad)"], rows)
+    lock = next((x for x in m["runs"].values() if "--afap" in x["options"]), None)
+    if lock is not None and lock["max_abs_difference_rad"] is not None:
+        same = lock["max_abs_difference_rad"] == 0.0
+        out.text(("In lockstep with the controller node the rig reproduces the in-process run "
+                  "exactly (max difference 0 rad): the controller node is the same servo, and "
+                  "the link adds no simulated time. " if same else
+                  f"In lockstep with the controller node the rig differs from the in-process "
+                  f"run by up to {lock['max_abs_difference_rad']:.3g} rad. ")
+                 + "In real time a command acts from the tick after it arrives, as a separate "
+                 "board's would: a delay inside the servo loop, which moves the responses by "
+                 "the lags in the table.")
+    for label, x in m["runs"].items():
+        if x["rig"] == "hybrid":
+            out.text(
+                f"The hybrid rig run ({label}) adds the device's θ5 path (the rig's hybrid "
+                "coupling and the device's free clock) and two more processes on this 2-core "
+                f"machine: its watchdog fired {x['watchdog_events']} time(s) (commands late by "
+                "two controller periods; with --degrade the outputs sat at 0 V until commands "
+                f"returned), and its joints differ from the in-process run by up to "
+                f"{_f(x['max_abs_difference_rad'])} rad, so its lags mix those outages with "
+                "the scheduling; the chapter's own hybrid runs above measure the scheduling "
+                "alone.")
+
+
 def _ahead_percent(run: dict[str, Any]) -> float:
     """Share of controller samples that read the plant's state of the next tick (lag -1)."""
     hist = {int(k): v for k, v in run["counts_read_lag_ticks"].items()}
@@ -345,6 +389,9 @@ def limits(out: ExperimentOutput) -> None:
         "are deterministic.\n"
         "- The thesis gives neither its test signals (Fig. 5.22) nor numbers for its lags; the "
         "comparison is with its qualitative statements only.\n"
-        "- H3/H4 run the controller in the target process (the thesis's target ran plant and "
-        "controller on one board too); the rig's separate controller node is not used here.")
+        "- The main H3/H4 runs keep the controller in the target process (the thesis's target "
+        "ran plant and controller on one board too). The rig runs (`brahma run`) put it on its "
+        "own node but play the target's half-wave sine, not the test signals; the hybrid rig "
+        "run uses --degrade, so that a watchdog trip on this machine (commands late by two "
+        "controller periods) does not end it - its trips are counted in the table.")
 

@@ -22,6 +22,7 @@ from brahma.experiments._hil_common import progress
 from brahma.experiments._hil_finger import DIVISOR, H
 from brahma.experiments._hil_h1h2 import MotorConfig, h1, h2
 from brahma.experiments._hil_h3h4 import SEPARATE, SYNCHRONOUS, FingerConfig, h3_h4
+from brahma.experiments._hil_rig import rig_section
 from brahma.experiments.output import ExperimentOutput
 from brahma.model.params import load_hand
 
@@ -37,7 +38,8 @@ class HilConfig:
     def fast(cls) -> HilConfig:
         """Short windows and no decomposition runs (the tests' variant)."""
         return cls(MotorConfig(window_s=2.0, realtime=False),
-                   FingerConfig(window_s=2.0, signal_scale=0.5, extra_runs=False))
+                   FingerConfig(window_s=2.0, signal_scale=0.5, extra_runs=False,
+                                rig_window_s=None))
 
 
 def run(out: ExperimentOutput, config: HilConfig | None = None) -> None:
@@ -61,6 +63,10 @@ def run(out: ExperimentOutput, config: HilConfig | None = None) -> None:
     out.metrics["controller_period_ms"] = CONTROLLER_PERIOD_MS
     out.metrics["thesis"] = rep.THESIS
     rep.h3_h4(out, h34)
+    if cfg.finger.rig_window_s is not None:
+        rep.heading(out, "rig")
+        out.metrics["H3_H4_rig"] = rig_section(out, hand, cfg.finger.rig_window_s)
+        rep.rig(out, out.metrics["H3_H4_rig"])
     rep.thesis(out, out.metrics)
     rep.limits(out)
     progress("done")

@@ -102,3 +102,18 @@ def test_one_difference_models_differ_from_nominal_in_the_named_values_only():
     assert fr.differences() == {} and fr.friction == actual.friction and fr.friction.coulomb > 0
     bl = models["gearhead backlash"]
     assert bl.backlash == actual.backlash > 0 and bl.differences() == {}
+
+
+def test_the_classical_rig_in_lockstep_is_the_in_process_run_exactly():
+    """`brahma run` (target and controller node as processes, --afap lockstep) against the
+    chapter's in-process classical run for the same reference."""
+    from brahma.experiments._hil_rig import RIG_RUNS, baseline, compare, run_rig
+
+    lockstep = next(r for r in RIG_RUNS if "--afap" in r.args)
+    res = run_rig(lockstep, 0.6)
+    assert res["exit_code"] == 0, res["outcome"]
+    base = baseline(HAND, 0.6)
+    assert np.ptp(base[:, 2]) > 0.1
+    np.testing.assert_array_equal(res["q"], base)
+    c = compare(res["q"], base)
+    assert c["compared_ticks"] == 600 and c["max_abs_difference_rad"] == 0.0
