@@ -4,6 +4,7 @@ none), until STOP; then its summary and what was injected as one JSON line on st
 `brahma` CLI takes ~4 s to start: it imports every subcommand; this takes ~1 s.)
 
     python fault_device.py --connect tcp/127.0.0.1:PORT --rig RIG --inject SPEC [--node-id 11]
+        [--listen tcp/127.0.0.1:PORT2]
 """
 
 import argparse
@@ -19,16 +20,18 @@ from brahma.hil.faults import FaultyLink
 def main() -> int:
     p = argparse.ArgumentParser()
     p.add_argument("--connect", required=True)
+    p.add_argument("--listen", default=None, help="also listen here (for a third node)")
     p.add_argument("--rig", required=True)
     p.add_argument("--inject", default="none")
     p.add_argument("--node-id", type=int, default=11)
     p.add_argument("--watchdog-s", type=float, default=0.1)
     args = p.parse_args()
     model, seed = dm.build_named("bench-1", seed=1)
+    listen = [args.listen] if args.listen else []
     config = NodeConfig(args.node_id, 0, rig=args.rig, connect=(args.connect,),
-                        watchdog_s=args.watchdog_s, idle_timeout_s=60.0)
+                        listen=tuple(listen), watchdog_s=args.watchdog_s, idle_timeout_s=60.0)
     link = FaultyLink.open(args.node_id, faults=args.inject, rig=args.rig,
-                           connect=[args.connect], simulated=True)
+                           connect=[args.connect], listen=listen, simulated=True)
     node = DeviceNode(model, dm.initial_state(model, seed), config, link=link)
     try:
         code = node.run(threading.Event())

@@ -34,10 +34,13 @@ class DeviceProcess:
                      else FaultyLink.open(1, faults=faults, rig=rig, listen=listen))
         self.stderr = tempfile.TemporaryFile(mode="w+")
         self.summary = None
+        self.rig = rig
+        self.endpoint = f"tcp/127.0.0.1:{free_local_port()}"  # the device's own, for others
         self.proc = subprocess.Popen(
             [sys.executable, str(FAULT_DEVICE), "--node-id", str(DEVICE_NODE), "--connect",
-             listen[0], "--rig", rig, "--inject", device_faults or "none", "--watchdog-s",
-             str(watchdog_s)], stdout=subprocess.PIPE, stderr=self.stderr, text=True)
+             listen[0], "--listen", self.endpoint, "--rig", rig, "--inject",
+             device_faults or "none", "--watchdog-s", str(watchdog_s)],
+            stdout=subprocess.PIPE, stderr=self.stderr, text=True)
         self.dac = DeviceDac(self.link)
         self.quad = DeviceQuadrature(self.link, self.dac)
         self.dac.configure()
@@ -71,8 +74,8 @@ class DeviceProcess:
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.communicate()
-        else:
-            self.proc.communicate()
+        else:  # it ended already (killed, or told to stop by another node)
+            out, _ = self.proc.communicate()
         for board in (self.quad, self.dac):
             board.release()
         self.link.close()

@@ -13,10 +13,13 @@ import time
 import pytest
 from reliability_rig import DEADLINE_S, DEVICE_NODE, DeviceProcess, wait_for
 
+from brahma.hil.link import Link
 from brahma.hil.schema import (
     DEFAULT_MAX_BYTES,
     HEADER_BYTES,
     SCHEMA_VERSION,
+    Command,
+    CommandCode,
     DacOut,
     DType,
     Heartbeat,
@@ -94,8 +97,11 @@ def received(summary, topic):
 
 def test_bad_messages_into_a_running_device_node_are_counted_and_the_loop_goes_on(device,
                                                                                  record):
-    sender = device.link  # the bad bytes carry SENDER in their headers
-    assert sender.wait_for_subscribers(COMMAND_TOPIC, DEADLINE_S)
+    # a third node, connected to the device: its raw topics wait for room (the target's DAC
+    # topic drops under congestion, by design), so every message sent arrives
+    sender = Link.open(SENDER, rig=device.rig, connect=[device.endpoint])
+    for topic in (DAC_TOPIC, COMMAND_TOPIC):
+        assert sender.wait_for_subscribers(topic, DEADLINE_S)
     device.drive(2.0, 0.3)
     before = device.quad.latest_sensors(0)
     copies = 3
@@ -107,6 +113,11 @@ def test_bad_messages_into_a_running_device_node_are_counted_and_the_loop_goes_o
     device.drive(2.0, 0.3)
     after = device.quad.latest_sensors(0)
     assert device.link.wait_for_node(DEVICE_NODE, DEADLINE_S)  # it still answers pings
+    # STOP from the sender, at its raw messages' priority: it arrives after all of them
+    stop = Message(Command(CommandCode.STOP), SENDER, 0, 0, time.monotonic_ns())
+    sender.publish_raw(COMMAND_TOPIC, encode(stop))
+    device.proc.wait(DEADLINE_S)
+    sender.close()
     # the loop went on: new samples every period, and the motor kept turning at 2 V
     assert after.tick - before.tick > 400
     assert after.body.counts[0] > before.body.counts[0] + 100
@@ -117,7 +128,7 @@ def test_bad_messages_into_a_running_device_node_are_counted_and_the_loop_goes_o
         got = received(summary, topic)
         counted = {**got["errors"], "wrong_kind": got["wrong_kind"]}
         assert {k: counted.get(k, 0) for k in want} == want, topic
-        assert str(SENDER) not in got["streams"]  # nothing of it was delivered
+    assert list(received(summary, DAC_TOPIC)["streams"]) == ["1"]  # only the target's frames
     assert summary["bad_frames"] == 0 and summary["watchdog_trips"] == 0
     record("bad input", "malformed messages into a running device node",
            expected="each counted under its reason; loop unharmed",
@@ -158,8 +169,8 @@ def test_a_flood_of_garbage_does_not_stall_the_device_loop(device, record):
     for i in range(n):
         sender.publish_raw(COMMAND_TOPIC, bad)
         if i % 50 == 0:
-            device.drive(2.0, 0.002)
-    device.drive(2.0, 0.2)
+            device.drive(2.0, 0.002, read=False)  # the node's own ticks are the measure
+    device.drive(2.0, 0.2)  # and then reads are fresh again (a stale stream would raise)
     wall = time.monotonic() - t0
     after = device.quad.latest_sensors(0)
     summary = device.stop()  # STOP on the same topic: it arrives after the flood

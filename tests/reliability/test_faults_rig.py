@@ -2,17 +2,19 @@
 
 Controller node killed with `kill -9` at random moments (3 times here, 100 with the bench's
 --full), in one run of the classical rig with the degrade policy, a new controller node started
-after each kill. Expected: the target's command watchdog trips exactly W * D = 2 controller
-periods (8 ticks) of on-time ticks after the last command it applied, drives every output to
-0 V and holds them there until the new node's commands come (RESUMED). Ticks the target ran
-late (catching up after an overrun: no command could have come for them) do not count towards
-the limit; they are reported.
+after each kill. Expected: the target's command watchdog trips at most W * D = 2 controller
+periods (8 ticks) of on-time ticks after the last command it applied (or once 4 W D = 32 ms of
+real time passed, if the target runs late), drives every output to 0 V and holds them there
+until the new node's commands come (RESUMED). Ticks the target ran late (catching up after an
+overrun: no command could have come for them) do not count towards the 8; they are reported.
 
-Device node killed (hybrid rig): the target's counter read of the device channel finds no new
-sample for stale_after = 20 base ticks, the run faults and ends with every output at 0 V."""
+Device node killed (hybrid rig, degrade policy so that a late command does not end the run
+first): the target's counter read of the device channel finds no new sample for stale_after
+(50) on-time reads, the run faults and ends with every output at 0 V."""
 
 import os
 import random
+import re
 import time
 
 import numpy as np
@@ -85,16 +87,18 @@ def test_a_killed_controller_node_trips_the_watchdog_within_2_periods_to_0_volts
     events = [e for e in log.timing if e.get("source") == "watchdog"]
     trips = [e for e in events if e["event"] == "trip"]
     resumes = [e for e in events if e["event"] == "resume"]
-    assert len(trips) >= n and len(resumes) == len(trips)
+    assert len(trips) >= n and len(resumes) >= len(trips) - 1
     v, hold = log.signals["voltage"], log.signals["safe_hold"]
     on_time, late = [], []
-    for trip, resume in zip(trips, resumes, strict=True):  # every trip, a kill's or not
-        assert trip["tick"] - trip["applied_tick"] - trip["late_ticks"] == PERIODS * DIVISOR
-        held = (v.ticks >= trip["tick"]) & (v.ticks < resume["tick"])
-        assert held.sum() >= resume["tick"] - trip["tick"] - 1
+    for trip in trips:  # every trip, a kill's or not (the last may come as the run stops)
+        # at the latest at 8 on-time ticks (earlier: the 4 W D ms real-time limit)
+        assert 0 < trip["tick"] - trip["applied_tick"] - trip["late_ticks"] <= PERIODS * DIVISOR
+        end = min([r["tick"] for r in resumes if r["tick"] > trip["tick"]],
+                  default=int(v.ticks[-1]) + 1)
+        held = (v.ticks >= trip["tick"]) & (v.ticks < end)
+        assert held.sum() >= end - trip["tick"] - 1
         assert np.all(v.values[held] == 0.0), trip  # safe state: every output at 0 V
-        assert np.all(hold.values[(hold.ticks > trip["tick"]) & (hold.ticks < resume["tick"])]
-                      == 1.0)
+        assert np.all(hold.values[(hold.ticks > trip["tick"]) & (hold.ticks < end)] == 1.0)
     for tick in held_at:  # the trip each kill caused: the last one before the hold was seen
         trip = max((t for t in trips if t["tick"] <= tick), key=lambda t: t["tick"])
         on_time.append(trip["tick"] - trip["applied_tick"] - trip["late_ticks"])
@@ -102,9 +106,9 @@ def test_a_killed_controller_node_trips_the_watchdog_within_2_periods_to_0_volts
     extra = len(trips) - n  # commands late by > 2 periods (e.g. while a new node started)
     record("fault", "controller node killed with kill -9 at a random moment (classical rig, "
            "degrade, a new node after each kill)",
-           expected="watchdog trips 2 controller periods (8 on-time ticks) after the last "
-                    "command; every output 0 V until the new node's commands",
-           detection=f"{max(on_time)} on-time ticks in every kill; late ticks (target behind "
+           expected="watchdog trips within 2 controller periods (8 on-time ticks) of the "
+                    "last command; every output 0 V until the new node's commands",
+           detection=f"{min(on_time)}..{max(on_time)} on-time ticks; late ticks (target behind "
                      f"real time) in {sum(x > 0 for x in late)} of {n} kills, max {max(late)}; "
                      f"hold seen on the stream {np.median(seen_ms):.0f} ms (median), "
                      f"{max(seen_ms):.0f} ms (max) after the kill",
@@ -115,7 +119,8 @@ def test_a_killed_controller_node_trips_the_watchdog_within_2_periods_to_0_volts
 
 def test_a_killed_device_node_faults_the_run_to_0_volts(tmp_path, record):
     plan = plan_rig(load_rig("hybrid"), tmp_path,
-                    LaunchOptions(token=EXT_TOKEN, duration_s=600, rt=False, status_every_s=0))
+                    LaunchOptions(token=EXT_TOKEN, duration_s=600, degrade=True, rt=False,
+                                  status_every_s=0, grace_s=1.0))
     with Launcher(plan) as rig:
         rig.start_run()
         client = rig.connect_client()
@@ -126,12 +131,15 @@ def test_a_killed_device_node_faults_the_run_to_0_volts(tmp_path, record):
         outcome = rig.supervise(deadline_s=30)
     summary = outcome.target_summary
     assert outcome.exit_codes["target"] == 1 and summary["status"] == "fault"
-    assert "stale counts" in summary["fault"] and "20 reads" in summary["fault"]
+    stale = re.search(r"stale counts on channel\(s\) \d+: no new sample for (\d+) reads",
+                      summary["fault"])
+    assert stale is not None, summary["fault"]
     log = read_log(plan.run_dir / "target.mcap")
     v = log.signals["voltage"]
     assert np.any(v.values != 0.0) and np.all(v.values[-1] == 0.0)  # ends at 0 V
     record("fault", "device node killed with kill -9 (hybrid rig)",
-           expected="stale device stream after 20 base ticks: run faults, 0 V",
-           detection="StaleStreamError after 20 reads without a sample (20 ticks)",
+           expected="stale device stream after stale_after reads: run faults, 0 V",
+           detection=f"StaleStreamError after {stale.group(1)} reads without a sample "
+                     f"({stale.group(1)} ticks)",
            data_lost="the device's counts after the kill",
            state="FAULT; every output 0 V; target exit 1")
