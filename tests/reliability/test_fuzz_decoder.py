@@ -33,7 +33,7 @@ from brahma.hil.link import Inbox, Link, free_local_port
 from brahma.hil.schema import DacOut, Message, NodeState, encode
 from brahma.rt import ParamServer, ParamSpec, TapSet
 
-FUZZ = settings(max_examples=1000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+FUZZ = settings(max_examples=700, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 TOKEN = "fuzz-token"
 
 

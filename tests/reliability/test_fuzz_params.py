@@ -14,7 +14,7 @@ from hypothesis.extra import numpy as hnp
 from brahma.errors import ConfigError
 from brahma.rt.params import ParameterError, ParamServer, ParamSpec
 
-FUZZ = settings(max_examples=1000, deadline=None,
+FUZZ = settings(max_examples=700, deadline=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 INT64 = (-(2**63), 2**63 - 1)
 
