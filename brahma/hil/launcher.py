@@ -205,9 +205,10 @@ def resolve_endpoints(rig: Rig, extra: int = 0) -> tuple[dict[str, str], list[st
 
 def plan_rig(rig: Rig, run_dir: Path, options: LaunchOptions) -> RigPlan:
     """The processes of `rig` with their command lines (module docstring)."""
-    if not options.realtime and rig.physical_joints():
-        raise ConfigError(f"rig {rig.name}: as fast as possible needs a rig without device "
-                          "nodes (a device runs on its own clock)")
+    if not options.realtime and rig.physical_joints() and options.device_mode != "lockstep":
+        raise ConfigError(f"rig {rig.name}: as fast as possible needs the device nodes in "
+                          "lockstep (device_mode 'lockstep'); a free device runs on its own "
+                          "clock")
     devices = device_channels(rig)
     extra = len(devices) - len({rig.provider(j) for j in devices})  # 2nd.. joint of a node
     endpoints, spare = resolve_endpoints(rig, extra)
@@ -253,6 +254,7 @@ def plan_rig(rig: Rig, run_dir: Path, options: LaunchOptions) -> RigPlan:
         dargs = [*cli, "device", "--node-id", str(ids[name]), "--rig", rig.name, "--channel",
                  str(channel), "--listen", ep, "--connect", target_ep, "--mode", o.device_mode,
                  "--finger", finger, "--joint", theta, "--seed", str(channel),
+                 "--period-s", f"{1.0 / rig.base_hz:g}",
                  "--substep-s", f"{device_substep_s(joint, o.hand):g}",
                  "--idle-timeout-s", f"{o.device_idle_timeout_s + o.ready_timeout_s:g}"]
         dargs += ["--params", str(o.hand)] if o.hand else []

@@ -37,7 +37,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -45,8 +45,8 @@ from brahma.errors import BrahmaError, ConfigError
 from brahma.hil.boards import SimBoardSet
 from brahma.hil.link import Link
 from brahma.hil.linkstats import LatencyRecorder
-from brahma.hil.plant_node import PlantNode, PlantNodeState
-from brahma.hil.scenario import reference_value
+from brahma.hil.rig import Rig
+from brahma.hil.scenario import Scenario, reference_value
 from brahma.hil.schema import (
     Command,
     CommandCode,
@@ -85,6 +85,9 @@ REMOTE_TAP_DOC = {
 }
 ZERO_CODE = DacBoard.converter.zero_code
 
+if TYPE_CHECKING:  # the plant's modules are heavy (scipy, Pinocchio): not for the node
+    from brahma.hil.plant_node import PlantNode, PlantNodeState
+
 
 class ControllerCode(enum.IntEnum):
     """Status codes of a controller node."""
@@ -100,6 +103,13 @@ class ControllerCode(enum.IntEnum):
 
 class WatchdogTripError(BrahmaError):
     """The controller node's commands stopped: the outputs are at 0 V and the run ends."""
+
+
+def scenario_for(rig: Rig, **choices: Any) -> Scenario:
+    """The target's scenario for `rig` (fingers, coupling, rates; other choices by keyword)."""
+    return Scenario(fingers=",".join(rig.fingers), coupling=rig.coupling,
+                    base_rate_hz=float(rig.base_hz), controller_divisor=rig.controller_divisor,
+                    **choices)
 
 
 def reference_of(snap: ParamSnapshot, t: float) -> np.ndarray:
@@ -142,7 +152,7 @@ class CommandWatchdog:
         self.limit_ticks = periods * divisor
         self.first_command_ticks = first_command_ticks
         limit_s = 4 * self.limit_ticks * base_period_s if hard_limit_s is None else hard_limit_s
-        self.hard_limit_ns = round(limit_s * 1e9)
+        self.hard_limit_ns = limit_s * 1e9
         self._applied_ns = 0
         self.applied_tick = -1
         self.command_tick = -1
@@ -197,17 +207,19 @@ class TickLateness:
     """Whether a base tick runs late: more than one base period after its release (the
     executive catching up after an overrun, running ticks faster than real time). Releases are
     estimated as origin + tick P with origin = min(now - tick P) over the run, never after the
-    true one; as fast as possible no tick is ever late. One answer per tick (cached), so the
-    hooks that ask agree."""
+    true one. Not real time (`realtime` False: as fast as possible, or slower, in lockstep
+    with other nodes) no tick is late. One answer per tick (cached), so the hooks that ask
+    agree."""
 
-    def __init__(self, base_period_s: float) -> None:
+    def __init__(self, base_period_s: float, realtime: bool = True) -> None:
         self.period_ns = round(base_period_s * 1e9)
+        self.realtime = realtime
         self._origin: int | None = None
         self._tick, self._late = -1, False
         self.late_ticks = 0
 
     def __call__(self, tick: int) -> bool:
-        if tick == self._tick:
+        if tick == self._tick or not self.realtime:
             return self._late
         origin = now_ns() - tick * self.period_ns
         if self._origin is None or origin < self._origin:
@@ -226,14 +238,18 @@ class RigBoardSet:
     `devices` maps joint index -> device channel (the DAC channel the `brahma device --channel`
     node drives from; by default the joint's own channel, index % 16). The DAC codes of a
     physical joint go to the device *and* to its simulated channel (the simulated motor carries
-    the joint between two device readings, `HybridCoupling`). Outputs can be held at 0 V
+    the joint between two device readings, `HybridCoupling`). Free-running devices get each
+    DAC image when it is written; lockstep devices one per plant step (`dac_volts`), each
+    advancing one period with it, so a run as fast as possible is one synchronous loop over
+    the processes. Outputs can be held at 0 V
     (`inhibit`, e.g. E-stop or watchdog): then every write is zeros, and `enforce` zeroes the
     pins at the next tick. Same interface as `SimBoardSet` otherwise.
     """
 
     def __init__(self, n_joints: int, encoder: EncoderModel, *, link: Link | None = None,
                  devices: dict[int, int] | None = None, device_mode: str = "free",
-                 stale_after: int = 20, activate_timeout_s: float = 10.0) -> None:
+                 stale_after: int = 20, activate_timeout_s: float = 10.0,
+                 sync_timeout_s: float = 0.01) -> None:
         self.sim = SimBoardSet(n_joints, encoder)
         self.n_joints = n_joints
         self.encoder = encoder
@@ -262,9 +278,10 @@ class RigBoardSet:
             for b, channels in boards.items():
                 quad = DeviceQuadrature(link, self.device_dac, f"device-IP-Quadrature#{b}")
                 quad.configure({"channels": channels, "mode": device_mode,
-                                "stale_after": stale_after,
+                                "stale_after": stale_after, "sync_timeout_s": sync_timeout_s,
                                 "activate_timeout_s": activate_timeout_s})
                 self.device_quads[b] = quad
+        self.lockstep = device_mode == "lockstep"
         self._device_counts = np.zeros(len(self.physical), dtype=np.int64)
         self._counts = np.zeros(n_joints, dtype=np.int64)
         self._inhibit: set[str] = set()
@@ -350,8 +367,13 @@ class RigBoardSet:
         if self._inhibit:
             codes = self._zeros
         self.sim.write_codes(codes)
+        if not self.lockstep:  # free-running devices take each new image as it is written
+            self._send_devices()
+
+    def _send_devices(self) -> None:
         if self.device_dac is not None and self.device_dac.state is LifecycleState.ACTIVE:
-            self.device_dac.write_codes(np.asarray(codes)[self.physical], self.device_channels)
+            self.device_dac.write_codes(self.sim.dac_codes()[self.physical],
+                                        self.device_channels)
 
     def read_devices(self) -> np.ndarray:
         """Read every device counter once (call once per base tick: a read without a new
@@ -362,6 +384,10 @@ class RigBoardSet:
 
     # ---- plant side
     def dac_volts(self) -> np.ndarray:
+        """The pins as the plant samples them for its step. Lockstep devices get the same
+        sample, one frame per step: each advances one period with it, in step with the plant."""
+        if self.lockstep:
+            self._send_devices()
         return self.sim.dac_volts()
 
     def dac_codes(self) -> np.ndarray:
@@ -460,9 +486,10 @@ class RemoteController:
         self.divisor, self.base_period_s = divisor, base_period_s
         m = boards.n_joints
         self.m = m
-        self.watchdog = CommandWatchdog(watchdog_periods, divisor,
-                                        max(1, round(first_command_s / base_period_s)),
-                                        base_period_s)
+        self.lateness = lateness or TickLateness(base_period_s)
+        self.watchdog = CommandWatchdog(  # no real-time limit in a run that is not real time
+            watchdog_periods, divisor, max(1, round(first_command_s / base_period_s)),
+            base_period_s, None if self.lateness.realtime else float("inf"))
         self.rad_per_count = encoder.rad_per_count / encoder.gear_ratio  # joint side
         self._unwrap = CountsUnwrapper(m)
         self._first = True
@@ -491,7 +518,6 @@ class RemoteController:
         self.counts = {"frames_sent": 0, "commands": 0, "commands_late": 0, "bad_commands": 0,
                        "params_relayed": 0, "sync_timeouts": 0}
         self.events: list[dict[str, Any]] = []  # watchdog and E-stop events, as logged
-        self.lateness = lateness or TickLateness(base_period_s)
         self.log_event = None  # callable(dict) that records an event in the run log
 
     # ---- per base tick

@@ -55,6 +55,7 @@ from brahma.hil.remote_io import (
     RigBoardSet,
     TickLateness,
     controller_link_report,
+    scenario_for,
 )
 from brahma.hil.rig import Rig, load_rig
 from brahma.hil.scenario import Scenario
@@ -96,13 +97,6 @@ class RigTargetOptions:
     target: TargetOptions = field(default_factory=TargetOptions)
 
 
-def scenario_for(rig: Rig, **choices: Any) -> Scenario:
-    """The target's scenario for `rig` (fingers, coupling, rates; other choices by keyword)."""
-    return Scenario(fingers=",".join(rig.fingers), coupling=rig.coupling,
-                    base_rate_hz=float(rig.base_hz), controller_divisor=rig.controller_divisor,
-                    **choices)
-
-
 class RigTarget:
     """The target of a rig, its link and External Mode (module docstring)."""
 
@@ -140,9 +134,10 @@ class RigTarget:
                                                for j, c in self.devices.items()},
                                       device_mode=options.device_mode,
                                       stale_after=options.stale_after,
-                                      activate_timeout_s=options.ready_timeout_s)
+                                      activate_timeout_s=options.ready_timeout_s,
+                                      sync_timeout_s=0.01 if opt.realtime else 1.0)
             self.rc: RemoteController | None = None
-            self.lateness = TickLateness(scenario.base_period_s)  # shared by the hooks
+            self.lateness = TickLateness(scenario.base_period_s, opt.realtime)  # the hooks
             factory = self._remote_controller if self.remote else None
             self.control = TargetControl()
             self.target = Target(scenario, opt, hand=hand, params_file=params_file,

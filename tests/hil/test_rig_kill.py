@@ -21,7 +21,7 @@ ZERO = 2048
 
 def launch(rig: str, run_dir, duration_s: float, **options) -> Launcher:
     opts = LaunchOptions(token="kill-test", duration_s=duration_s, headless=True, rt=False,
-                         grace_s=3.0, ready_timeout_s=60.0, **options)
+                         grace_s=1.5, ready_timeout_s=60.0, **options)
     launcher = Launcher(plan_rig(load_rig(rig), run_dir, opts), out=io.StringIO())
     launcher.start()
     launcher.connect_client(timeout_s=30.0)  # before the run: the target waits at its gate
@@ -48,9 +48,9 @@ def running_tick(launcher: Launcher, at_least: int, timeout_s: float = 30.0) -> 
 
 def test_kill_controller_node_target_watchdog_holds_0v(tmp_path):
     rig = load_rig("classical")
-    launcher = launch("classical", tmp_path, 2.5, degrade=True)
+    launcher = launch("classical", tmp_path, 1.8, degrade=True)
     try:
-        k0 = running_tick(launcher, 800)
+        k0 = running_tick(launcher, 600)
         kill_process(launcher.nodes["controller"], signal.SIGKILL)
         outcome = launcher.supervise(deadline_s=60)
     finally:
@@ -82,7 +82,7 @@ def test_kill_controller_node_target_watchdog_holds_0v(tmp_path):
 def test_kill_device_node_stale_stream_safe_state(tmp_path):
     launcher = launch("hybrid", tmp_path, 20.0, degrade=True)  # (no spurious watchdog stop)
     try:
-        k0 = running_tick(launcher, 800)
+        k0 = running_tick(launcher, 600)
         kill_process(launcher.nodes["device_IV_theta5"], signal.SIGKILL)
         outcome = launcher.supervise(deadline_s=60)
     finally:
@@ -104,7 +104,7 @@ def test_kill_device_node_stale_stream_safe_state(tmp_path):
 def test_kill_target_nodes_notice_and_hold_0v(tmp_path):
     launcher = launch("hybrid", tmp_path, 20.0, degrade=True)
     try:
-        running_tick(launcher, 800)
+        running_tick(launcher, 600)
         launcher.client.close()
         launcher.client = None
         t_kill = time.monotonic()

@@ -77,8 +77,13 @@ def test_fixed_ports_are_kept_and_auto_ports_avoid_them(tmp_path):
 
 
 def test_as_fast_as_possible_refuses_device_nodes(tmp_path):
-    with pytest.raises(ConfigError, match="device"):
+    with pytest.raises(ConfigError, match="lockstep"):
         plan_rig(load_rig("hybrid"), tmp_path, LaunchOptions(token="t", realtime=False))
+    plan = plan_rig(load_rig("hybrid"), tmp_path, LaunchOptions(token="t", realtime=False,
+                                                                device_mode="lockstep"))
+    dev = " ".join(plan.process("device_IV_theta5").argv)
+    assert "--mode lockstep" in dev and "--period-s 0.001" in dev
+    assert "--afap" in plan.target.argv and "lockstep" in plan.target.argv
 
 
 def _stand_in(plan, name, code):

@@ -13,8 +13,9 @@ import numpy as np
 import pytest
 
 from brahma.hil.link import free_local_port
+from brahma.hil.remote_io import scenario_for
 from brahma.hil.rig import load_rig
-from brahma.hil.rig_target import RigTarget, RigTargetOptions, scenario_for
+from brahma.hil.rig_target import RigTarget, RigTargetOptions
 from brahma.hil.target import Target, TargetOptions
 from brahma.logs import read_log
 from brahma.rt import RtSettings

@@ -5,6 +5,7 @@ commands; the real link and processes are in test_rig_lockstep.py and test_rig_k
 
 from __future__ import annotations
 
+import time
 from collections import deque
 from dataclasses import dataclass
 from typing import Any
@@ -109,9 +110,14 @@ def test_bad_arguments():
 def test_lateness_estimate():
     late = TickLateness(1e-3)
     assert late(0) is False
-    # as fast as possible: ticks run early, never late
+    # ticks that run early (faster than real time) are never late
     assert not any(late(k) for k in range(1, 50))
-    assert late.late_ticks == 0
+    time.sleep(0.01)  # ~10 base periods behind now
+    assert late(50) is True and late(50) is True and late.late_ticks == 1  # one per tick
+    slow = TickLateness(1e-3, realtime=False)  # lockstep, slower than real time
+    slow(0)
+    time.sleep(0.01)
+    assert slow(1) is False
 
 
 # ----------------------------------------------------------------------------- remote controller

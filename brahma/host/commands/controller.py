@@ -13,7 +13,8 @@ Run the servo controller of a rig as its own node on the Zenoh link. Each contro
 target sends the quadrature counter readings of every channel (topic ctl/sensors); the node
 answers with the IP220 DAC codes for the same tick (ctl/dac), computed by the same ServoNode the
 target runs in process. Parameters (K, reference.*, output.enable) come from the target
-(ctl/param), which relays every change it makes, from External Mode or its schedule.
+(ctl/param): all of them before the run (the target does not start until the node acked
+them), then every change it makes, from External Mode or its schedule.
 
 It prints {"ready": true, ...} on standard output once a peer is connected, and a JSON summary
 at the end. STOP (topic command) or SIGINT/SIGTERM end it (exit 0); with no sensor frame for
@@ -37,8 +38,6 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="MCAP log of the node's own view (taps, parameters, summary)")
     p.add_argument("--hand", type=Path, default=None, metavar="HAND.toml",
                    help="hand parameter file (default: the built-in BRAHMA hand)")
-    p.add_argument("--eigs", default="nominal",
-                   help="eigenvalues of the initial gain design (the target sends its K)")
     p.add_argument("--target-timeout-s", type=float, default=0.5,
                    help="no sensor frame for this long after the first: target lost "
                         "(default 0.5)")
@@ -58,10 +57,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import sys
 
+    import numpy as np
+
     from brahma.hil.controller_node import ControllerConfig, ControllerNode, serve
-    from brahma.hil.gain import design_gain
+    from brahma.hil.remote_io import scenario_for
     from brahma.hil.rig import load_rig
-    from brahma.hil.rig_target import scenario_for
     from brahma.hil.servo_node import ServoNode
     from brahma.hil.target_params import default_values, param_specs
     from brahma.io.encoder import EncoderModel
@@ -74,11 +74,15 @@ def run(args: argparse.Namespace) -> int:
     rig = load_rig(args.rig)
     try:
         hand = load_hand(args.hand)
-        sc = scenario_for(rig, eigenvalues=args.eigs)
-        design = design_gain(hand, sc.fingers, sc.eigenvalues, sc.posture)
-        encoder = EncoderModel.from_actuator(hand.actuator)
-        servo = ServoNode(design.K, design.E, encoder, sc.controller_period_s)
+        sc = scenario_for(rig)
         joints = tuple(rig.joint_names)
+        m = len(joints)
+        # the servo of the m joints: state [angles; rates], tracked outputs the angles (Eq. 4.4);
+        # K arrives from the target before the first frame (the node designs nothing itself)
+        K = np.zeros((m, 3 * m))
+        E = np.hstack([np.eye(m), np.zeros((m, m))])
+        encoder = EncoderModel.from_actuator(hand.actuator)
+        servo = ServoNode(K, E, encoder, sc.controller_period_s)
         config = ControllerConfig(node_id=args.node_id, target_node=args.target_node,
                                   rig=rig.name, listen=tuple(args.listen),
                                   connect=tuple(args.connect), base_rate_hz=sc.base_rate_hz,
@@ -96,9 +100,8 @@ def run(args: argparse.Namespace) -> int:
               f"mlockall {'ok' if lock.ok else 'FAILED'}; gc freeze "
               f"{'ok' if freeze.ok else 'FAILED'}", file=sys.stderr, flush=True)
     sys.setswitchinterval(0.0005)
-    node = ControllerNode(servo, param_specs(len(joints)),
-                          default_values(sc, joints, design.K), config, log_path=args.log,
-                          joint_names=joints)
+    node = ControllerNode(servo, param_specs(m), default_values(sc, joints, K), config,
+                          log_path=args.log, joint_names=joints)
     if restore is not None:  # the log's threads (started by the node's run) at normal priority
         restore_thread(restore)
     print(f"brahma controller: node {args.node_id} for rig {rig.name} ({len(joints)} channels, "

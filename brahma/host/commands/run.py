@@ -60,8 +60,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-rt", action="store_true",
                    help="no real-time settings (SCHED_FIFO, mlockall) in target and controller")
     p.add_argument("--afap", action="store_true",
-                   help="as fast as possible, in lockstep with the controller node (rigs "
-                        "without device nodes)")
+                   help="as fast as possible, in lockstep with the controller node (and the "
+                        "device nodes: needs --device-mode lockstep)")
+    p.add_argument("--device-mode", choices=("free", "lockstep"), default="free",
+                   help="device nodes on their own clock (default), or advancing one period "
+                        "per DAC frame, in step with the plant")
     p.add_argument("--sync-wait-s", type=float, default=0.0, metavar="S",
                    help="each controller tick waits up to S for its command, so the plant step "
                         "of the same tick uses it (default 0: a command acts from the tick "
@@ -118,7 +121,7 @@ def run(args: argparse.Namespace) -> int:
                             degrade=args.degrade, realtime=not args.afap, rt=not args.no_rt,
                             sync_wait_s=args.sync_wait_s, params=args.params, hand=args.hand,
                             ready_timeout_s=args.ready_timeout_s,
-                            stale_after=args.stale_after)
+                            stale_after=args.stale_after, device_mode=args.device_mode)
     try:
         plan = plan_rig(rig, run_dir.resolve(), options)
     except ConfigError as e:
