@@ -3,7 +3,7 @@ access case with its measured result (detection, data lost, state reached) and i
 
     .venv/bin/python bench/reliability_table.py            # the CI-sized cases (~1.5 min)
     .venv/bin/python bench/reliability_table.py --full     # the long variants: 100 controller
-        kills, 20 target kills, 20 E-stops, 1 000 000 fuzzed parameter requests (~15 min)
+        kills, 20 target kills, 20 E-stops, 1 000 000 fuzzed inputs per fuzzer (~15 min)
 
 It runs `pytest tests/reliability` with BRAHMA_RELIABILITY_RECORD set (each case appends its
 measured row, and each test its outcome; tests/reliability/conftest.py) and, with --full,
@@ -85,6 +85,10 @@ def run_tests(full: bool, select: str | None) -> tuple[list[dict], dict[str, dic
             rows.append(d)
     tail = [ln for ln in proc.stdout.splitlines() if ln.strip()]
     summary = tail[-1].strip("= ") if tail else "(no output)"
+    for ln in tail:  # pytest's short summary: "FAILED <test> - <message>"
+        if ln.startswith("FAILED "):
+            test, _, why = ln[len("FAILED "):].partition(" - ")
+            outcomes.setdefault(test, {"test": test, "outcome": "failed"})["why"] = why
     if proc.returncode not in (0, 1):
         print(proc.stdout[-3000:], proc.stderr[-3000:], file=sys.stderr)
     return rows, outcomes, summary, proc.returncode
@@ -172,9 +176,9 @@ def render(rows: list[dict], outcomes: dict[str, dict], summary: str, full: bool
             seen[o["reason"]].append(o["test"].split("::", 1)[1])
         out += [f"| {cell(reason)} | {cell(', '.join(t))} |" for reason, t in seen.items()]
         out.append("")
-    failed = [t for t, o in outcomes.items() if o["outcome"] == "failed"]
+    failed = [o for o in outcomes.values() if o["outcome"] == "failed"]
     if failed:
-        out += ["## Failed", "", *[f"- `{t}`" for t in failed], ""]
+        out += ["## Failed", "", *[f"- `{o['test']}`: {o.get('why', '')}" for o in failed], ""]
     out += [INJECT_DOC]
     return "\n".join(out)
 

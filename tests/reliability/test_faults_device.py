@@ -7,7 +7,8 @@ Case by case, the expected detection and safe state:
                                   not trip while no gap reaches watchdog_s
   every DAC frame lost            the device's watchdog trips after watchdog_s: amplifier off
                                   (0 V), WATCHDOG reported; frames again: RESUMED
-  counts lost 10 / 50 %           the target's LinkStats count them; reads stay fresh
+  counts lost 10 / 50 %           the target's LinkStats count them; reads stay fresh (never
+                                  50 reads in a row without a sample)
   device node frozen (SIGSTOP)    the target's counter read raises StaleStreamError after
                                   stale_after reads; its DAC goes to the safe state (0 V frame)
 """
@@ -110,10 +111,12 @@ def test_losing_every_dac_frame_trips_the_device_watchdog_to_0_volts(record):
 @pytest.mark.parametrize("p", [0.1, 0.5])
 def test_lost_counts_are_counted_and_the_reads_stay_fresh(p, record):
     spec = f"drop={p},seed=5,topics=device/*/sensors"
-    dev = DeviceProcess(f"sloss{int(p * 100)}", device_faults=spec, stale_after=20)
+    # stale after 50 empty reads (100 ms, the rig's setting): a loaded 2-core machine can
+    # deschedule the node for 40 ms, and 50 lost samples in a row at 50 % loss are ~1e-15
+    dev = DeviceProcess(f"sloss{int(p * 100)}", device_faults=spec, stale_after=50)
     dev.activate()
     try:
-        dev.drive(2.0, 1.0, PERIOD_S)  # every read had a new sample within 20 reads
+        dev.drive(2.0, 1.0, PERIOD_S)  # every read had a new sample within 50 reads
         stats = dev.quad._served[0].sensors.stats(11).snapshot()
         assert dev.quad.stale_channels == ()
     finally:
@@ -123,7 +126,7 @@ def test_lost_counts_are_counted_and_the_reads_stay_fresh(p, record):
     assert injected["dropped"] - 20 <= stats["lost"] <= injected["dropped"]
     assert stats["lost"] > 0.5 * p * injected["messages"]
     record("fault", f"counts lost {p:.0%} (device -> target)",
-           expected="counted by the target; reads stay fresh (stale after 20 empty reads)",
+           expected="counted by the target; reads stay fresh (stale after 50 empty reads)",
            detection=f"{stats['lost']} lost counted ({injected['dropped']} injected of "
                      f"{injected['messages']})",
            data_lost=f"{injected['dropped']} samples", state="running, never stale",

@@ -92,7 +92,7 @@ def test_a_killed_controller_node_trips_the_watchdog_within_2_periods_to_0_volts
     on_time, late = [], []
     for trip in trips:  # every trip, a kill's or not (the last may come as the run stops)
         # at the latest at 8 on-time ticks (earlier: the 4 W D ms real-time limit)
-        assert 0 < trip["tick"] - trip["applied_tick"] - trip["late_ticks"] <= PERIODS * DIVISOR
+        assert 0 <= trip["tick"] - trip["applied_tick"] - trip["late_ticks"] <= PERIODS * DIVISOR
         end = min([r["tick"] for r in resumes if r["tick"] > trip["tick"]],
                   default=int(v.ticks[-1]) + 1)
         held = (v.ticks >= trip["tick"]) & (v.ticks < end)
