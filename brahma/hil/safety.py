@@ -185,12 +185,25 @@ class SafetyTask:
             raise SafetyStopError(trip)
 
 
+def controller_source(controller: Any) -> Source:
+    """(theta, u) of a target's controller task: the in-process `ControllerTask` (its servo
+    state's measured angles and commands) or the rig's `RemoteController` (the angles its
+    counts mean and the voltages on the pins)."""
+    state = getattr(controller, "state", None)
+    if state is not None and hasattr(state, "theta") and hasattr(state, "u"):
+        return lambda: (state.theta, state.u)
+    if hasattr(controller, "measured") and hasattr(controller, "command"):
+        return lambda: (controller.measured, controller.command)
+    raise ConfigError(f"safety: cannot read angles and commands of a "
+                      f"{type(controller).__name__}")
+
+
 def hook_target(target: Any, **options: Any) -> SafetyTask:
-    """Add a SafetyTask to a `brahma.hil.target.Target` (before its run): the limits of its
-    hand and joints, the controller's measured angles and commands, at the controller's rate.
-    `options` are SafetyLimits fields (margin, motor_angle_max, frozen_periods, ...)."""
-    servo = target.controller_task.state
+    """Add a SafetyTask to a `brahma.hil.target.Target` (before its run; in a rig,
+    `RigTarget.target`): the limits of its hand and joints, the controller's measured angles
+    and commands, at the controller's rate. `options` are SafetyLimits fields (margin,
+    motor_angle_max, frozen_periods, ...)."""
     limits = SafetyLimits.from_hand(target.hand, target.joint_names, **options)
-    task = SafetyTask(limits, lambda: (servo.theta, servo.u))
+    task = SafetyTask(limits, controller_source(target.controller_task))
     target.executive.add_task(task, divisor=target.scenario.controller_divisor)
     return task

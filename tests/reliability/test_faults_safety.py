@@ -18,7 +18,14 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from brahma.errors import ConfigError
-from brahma.hil.safety import SafetyLimits, SafetyTrip, check, create_state, hook_target
+from brahma.hil.safety import (
+    SafetyLimits,
+    SafetyTrip,
+    check,
+    controller_source,
+    create_state,
+    hook_target,
+)
 from brahma.hil.scenario import Scenario, step_amplitudes
 from brahma.hil.servo_node import ServoNode
 from brahma.hil.target import Target, TargetOptions
@@ -266,3 +273,16 @@ def test_the_servo_clamp_holds_even_for_overflowing_gains():
         warnings.simplefilter("ignore", RuntimeWarning)
         codes = node.step(state, np.array([50000]), np.array([1.0]))
     assert np.all(np.abs(state.u) <= 10.0) and 0 <= codes[0] <= 4095
+
+
+def test_the_monitor_reads_the_in_process_and_the_remote_controller():
+    class Remote:  # the fields of remote_io.RemoteController the monitor reads
+        measured, command = np.array([0.1]), np.array([2.0])
+
+    theta, u = controller_source(Remote())()
+    assert theta.tolist() == [0.1] and u.tolist() == [2.0]
+    target = Target(Scenario(fingers="III"), AFAP)
+    theta, u = controller_source(target.controller_task)()
+    assert theta is target.controller_task.state.theta and u is target.controller_task.state.u
+    with pytest.raises(ConfigError, match="cannot read angles"):
+        controller_source(object())
