@@ -385,6 +385,7 @@ class FaultyLink(Link):
     def __init__(self, config: LinkConfig, faults: str | FaultSpec,
                  clock: Clock = time.monotonic_ns) -> None:
         self.faults = as_spec(faults)
+        self._which = self.faults  # whose topics= picks the faulted topics, for good
         self._scheduler = _Scheduler()
         self._faulty: dict[str, FaultyPublisher] = {}
         super().__init__(config, clock)
@@ -397,7 +398,7 @@ class FaultyLink(Link):
 
     def _declare_publisher(self, topic: str, qos: tuple[Any, Any]) -> Any:
         pub = super()._declare_publisher(topic, qos)
-        if not self.faults.applies_to_topic(topic):
+        if not self._which.applies_to_topic(topic):
             return pub
         faulty = FaultyPublisher(pub, topic, self.faults, self._scheduler)
         self._faulty[topic] = faulty  # a probe (no outlet yet) is replaced by the outlet
@@ -405,8 +406,8 @@ class FaultyLink(Link):
 
     def set_faults(self, faults: str | FaultSpec) -> None:
         """Change the faults from the next message on (e.g. a loss that starts mid-run). The
-        topics that are faulted stay those of the spec the link was opened with; each keeps
-        its own stream of decisions."""
+        topics that are faulted stay those of the spec the link was opened with (its topics=);
+        each keeps its own stream of decisions."""
         spec = as_spec(faults)
         self.faults = spec
         for pub in self._faulty.values():
