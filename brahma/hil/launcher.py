@@ -77,6 +77,7 @@ class LaunchOptions:
     params: Path | None = None
     hand: Path | None = None
     trace: bool = False
+    inject: str | None = None  # link faults (brahma.hil.faults spec) for target and controller
     extra: dict[str, tuple[str, ...]] = field(default_factory=dict)  # name -> extra args
 
 
@@ -232,6 +233,7 @@ def plan_rig(rig: Rig, run_dir: Path, options: LaunchOptions) -> RigPlan:
     targs += ["--trace", str(run_dir / "trace.json")] if o.trace else []
     targs += ["--params", str(o.params)] if o.params else []
     targs += ["--hand", str(o.hand)] if o.hand else []
+    targs += ["--inject", o.inject] if o.inject else []
     procs.append(ProcessSpec(tname, tname, "target", TARGET_ID, target_ep,
                              (*targs, *o.extra.get(tname, ()))))
     cli = (*py, "brahma.hil.launcher")  # one command module only: `node_command`
@@ -242,6 +244,7 @@ def plan_rig(rig: Rig, run_dir: Path, options: LaunchOptions) -> RigPlan:
                  target_ep, "--log", str(run_dir / "controller.mcap")]
         cargs += ["--hand", str(o.hand)] if o.hand else []
         cargs += [] if o.rt else ["--no-rt"]
+        cargs += ["--inject", o.inject, "--node-name", c] if o.inject else []
         procs.append(ProcessSpec(c, c, "controller", ids[c], endpoints[c],
                                  (*cargs, *o.extra.get(c, ()))))
     used_node_ep: set[str] = set()

@@ -22,6 +22,8 @@ Protocol with the controller node (keys `brahma/<rig>/<topic>`, bodies of `brahm
                                    LINK_REPORT text is the node's receive statistics as JSON
     HEARTBEAT_TOPIC "ctl/heartbeat"
     COMMAND_TOPIC  "command"       START / STOP / RESET / ESTOP (shared with the devices)
+    TARGET_STATUS_TOPIC "target/status"  target -> anyone: Status of each watchdog event
+                                   (`WatchdogCode`; tick: the tick it happened at)
 
 Watchdog (`CommandWatchdog`, rule in docs/rig.md): with W = rig.watchdog_periods and D the
 controller divisor, the outputs go to 0 V at the W D-th on-time base tick after the tick a the
@@ -51,9 +53,11 @@ from brahma.hil.schema import (
     Command,
     CommandCode,
     DacOut,
+    NodeState,
     ParamAck,
     ParamWrite,
     SensorsIn,
+    Severity,
     Status,
 )
 from brahma.io.counter import CountsUnwrapper
@@ -76,6 +80,7 @@ PARAMS_TOPIC = "ctl/param"
 ACKS_TOPIC = "ctl/ack"
 STATUS_TOPIC = "ctl/status"
 HEARTBEAT_TOPIC = "ctl/heartbeat"
+TARGET_STATUS_TOPIC = "target/status"  # the target's own reports (watchdog), for any host
 POLICIES = ("stop", "degrade")
 REMOTE_TAPS = ("command_tick", "safe_hold")
 REMOTE_TAP_UNITS = {"command_tick": "tick", "safe_hold": "flag"}
@@ -99,6 +104,14 @@ class ControllerCode(enum.IntEnum):
     RESET = 5
     STEP_FAULT = 6  # a sensor frame could not be processed (text says why); 0 V sent
     STOPPED = 7
+
+
+class WatchdogCode(enum.IntEnum):
+    """Status codes of the target's watchdog (on TARGET_STATUS_TOPIC)."""
+
+    TRIP = 1  # outputs at 0 V: no command for W controller periods
+    RESUME = 2  # commands again (degrade policy): the outputs follow them
+    NO_FIRST_COMMAND = 3  # no command at all within the start allowance
 
 
 class WatchdogTripError(BrahmaError):
@@ -583,11 +596,20 @@ class RemoteController:
                 f"at tick {e.applied_tick}; outputs at 0 V from tick {e.tick}")
 
     def _record(self, event: dict[str, Any]) -> None:
+        """A watchdog event: in `events`, the run log (`log_event`) and a Status on the link."""
         event = {"kind": "event", "source": "watchdog", **{
             ("event" if k == "kind" else k): v for k, v in event.items()}}
         self.events.append(event)
         if self.log_event is not None:
             self.log_event(event)
+        trip = event["event"] != "resume"
+        code = WatchdogCode.RESUME if not trip else (
+            WatchdogCode.NO_FIRST_COMMAND if event["event"] == "no_first_command"
+            else WatchdogCode.TRIP)
+        self.link.publish(TARGET_STATUS_TOPIC, Status(
+            Severity.FAULT if trip else Severity.INFO,
+            NodeState.FAULT if trip else NodeState.RUNNING, int(code),
+            event.get("text") or event.get("action", "")), tick=event["tick"])
 
     # ---- per controller tick
     def step(self, tick: int, t: float) -> None:

@@ -43,8 +43,8 @@ from typing import Any, TextIO
 
 from brahma.errors import BrahmaError, ConfigError, UsageError
 from brahma.hil.external import ExternalModeServer, RunControlError
+from brahma.hil.faults import open_link
 from brahma.hil.launcher import TARGET_ID, device_channels, device_process_name, node_ids
-from brahma.hil.link import Link
 from brahma.hil.remote_io import (
     PARAMS_TOPIC,
     REMOTE_TAPS,
@@ -94,6 +94,7 @@ class RigTargetOptions:
     first_command_s: float = 2.0
     ready_timeout_s: float = 30.0
     link_priority: int | None = 50  # SCHED_FIFO of the link's threads when rt is requested
+    inject: str | None = None  # link faults on this node's publishers (`brahma.hil.faults`)
     target: TargetOptions = field(default_factory=TargetOptions)
 
 
@@ -120,7 +121,9 @@ class RigTarget:
             thread_rt, restore = apply_thread(RtSettings.none(), options.link_priority)
             self.link_fifo = thread_rt.sched_fifo
         try:
-            self.link = Link.open(TARGET_ID, rig=rig.name, listen=[options.listen])
+            self.link = open_link(TARGET_ID, inject=options.inject,
+                                  node_name=rig.nodes_of("target")[0].name, rig=rig.name,
+                                  listen=[options.listen])
         except BaseException:
             if restore is not None:
                 restore_thread(restore)
@@ -248,19 +251,22 @@ class RigTarget:
                                        f"on {topic!r}")
         params, rc = self.target.params, self.rc
         assert rc is not None
-        sent = {self.link.publish(PARAMS_TOPIC, ParamWrite(n, params.get(n)), tick=0).seq: n
-                for n in params.names()}
-        while sent and left() > 0:
-            msg = rc.acks.wait(min(0.2, left()))
-            if msg is None or msg.body.acked_seq not in sent:
-                continue
-            if msg.body.status != AckStatus.OK:
-                raise NodeMissingError([name], f"controller node {name!r} refused parameter "
-                                       f"{msg.body.name!r}: {msg.body.text}")
-            del sent[msg.body.acked_seq]
-        if sent:
+        waiting = set(params.names())  # sent again every 0.3 s until acked (a lossy link)
+        while waiting and left() > 0:
+            sent = {self.link.publish(PARAMS_TOPIC, ParamWrite(n, params.get(n)),
+                                      tick=0).seq: n for n in sorted(waiting)}
+            resend = time.monotonic() + 0.3
+            while waiting and (wait := min(resend, deadline) - time.monotonic()) > 0:
+                msg = rc.acks.wait(wait)
+                if msg is None or msg.body.acked_seq not in sent:
+                    continue
+                if msg.body.status != AckStatus.OK:
+                    raise NodeMissingError([name], f"controller node {name!r} refused "
+                                           f"parameter {msg.body.name!r}: {msg.body.text}")
+                waiting.discard(sent[msg.body.acked_seq])
+        if waiting:
             raise NodeMissingError([name], f"controller node {name!r} did not acknowledge "
-                                   f"parameters {sorted(sent.values())}")
+                                   f"parameters {sorted(waiting)}")
         rc.skip_relayed()
         # declare the sensor publisher now, not in the first tick (the node ignores tick -1)
         self.link.publish(SENSORS_TOPIC, SensorsIn((0,) * len(self.rig.joint_names)), tick=-1)
@@ -387,6 +393,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--ready-timeout-s", type=float, default=30.0)
     p.add_argument("--params", type=Path, default=None)
     p.add_argument("--hand", type=Path, default=None)
+    p.add_argument("--inject", default=None, metavar="SPEC",
+                   help="link faults on this node's publishers (brahma.hil.faults spec)")
     p.add_argument("--wait-start", action="store_true",
                    help="after READY, wait for a line 'start' on stdin before running")
     return p
@@ -412,7 +420,8 @@ def build(args: argparse.Namespace) -> RigTarget:
                                stale_after=args.stale_after,
                                first_command_s=args.first_command_s,
                                ready_timeout_s=args.ready_timeout_s,
-                               link_priority=args.link_priority, target=topt)
+                               link_priority=args.link_priority, inject=args.inject,
+                               target=topt)
     return RigTarget(rig, options, hand=hand, params_file=params_file)
 
 

@@ -84,6 +84,10 @@ def test_as_fast_as_possible_refuses_device_nodes(tmp_path):
     dev = " ".join(plan.process("device_IV_theta5").argv)
     assert "--mode lockstep" in dev and "--period-s 0.001" in dev
     assert "--afap" in plan.target.argv and "lockstep" in plan.target.argv
+    plan = plan_rig(load_rig("classical"), tmp_path, LaunchOptions(token="t", inject="drop=0.1"))
+    assert plan.target.argv[-2:] == ("--inject", "drop=0.1")
+    ctl = plan.process("controller").argv
+    assert ctl[ctl.index("--inject") + 1] == "drop=0.1"
 
 
 def _stand_in(plan, name, code):

@@ -226,6 +226,9 @@ def test_stop_policy_zeroes_the_pins_and_ends_the_run_at_the_rule_tick():
     hold = taps["safe_hold"].read_since(0)
     assert hold.values[hold.ticks == trip][0] == 1 and hold.values[hold.ticks < trip].max() == 0
     assert rc.events[-1]["event"] == "trip" and rc.events[-1]["applied_tick"] == applied
+    status = [(b, k) for topic, b, k in link.sent if topic == "target/status"]
+    assert len(status) == 1 and status[0][1] == trip and status[0][0].code == 1
+    assert f"from tick {trip}" in status[0][0].text
 
 
 def test_degrade_policy_holds_0v_and_resumes_with_the_commands():

@@ -46,6 +46,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "(default 120; 0: never)")
     p.add_argument("--ready-timeout-s", type=float, default=60.0,
                    help="seconds to wait for the target to connect (default 60)")
+    p.add_argument("--inject", default=None, metavar="SPEC",
+                   help="link faults on this node's publishers (brahma.hil.faults spec, e.g. "
+                        "drop=0.1,delay=2ms; nodes=... selects by rig node name)")
+    p.add_argument("--node-name", default="controller",
+                   help="this node's name in the rig, for --inject's nodes= (default "
+                        "controller)")
     p.add_argument("--no-rt", action="store_true",
                    help="no real-time settings (default: mlockall, gc freeze, and SCHED_FIFO "
                         "for the link's threads, which run the controller)")
@@ -60,6 +66,7 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from brahma.hil.controller_node import ControllerConfig, ControllerNode, serve
+    from brahma.hil.faults import open_link
     from brahma.hil.remote_io import scenario_for
     from brahma.hil.rig import load_rig
     from brahma.hil.servo_node import ServoNode
@@ -100,11 +107,16 @@ def run(args: argparse.Namespace) -> int:
               f"mlockall {'ok' if lock.ok else 'FAILED'}; gc freeze "
               f"{'ok' if freeze.ok else 'FAILED'}", file=sys.stderr, flush=True)
     sys.setswitchinterval(0.0005)
+    link = open_link(args.node_id, inject=args.inject, node_name=args.node_name, rig=rig.name,
+                     listen=list(args.listen), connect=list(args.connect))
     node = ControllerNode(servo, param_specs(m), default_values(sc, joints, K), config,
-                          log_path=args.log, joint_names=joints)
+                          link=link, log_path=args.log, joint_names=joints)
     if restore is not None:  # the log's threads (started by the node's run) at normal priority
         restore_thread(restore)
     print(f"brahma controller: node {args.node_id} for rig {rig.name} ({len(joints)} channels, "
           f"Ts {sc.controller_period_s * 1e3:g} ms); listen {args.listen}, connect "
           f"{args.connect}", file=sys.stderr, flush=True)
-    return serve(node, args.ready_timeout_s)
+    try:
+        return serve(node, args.ready_timeout_s)
+    finally:
+        link.close()

@@ -78,6 +78,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--stale-after", type=int, default=50, metavar="N",
                    help="device nodes: N on-time ticks without a sample is a stale stream "
                         "(safe state; default 50)")
+    p.add_argument("--inject", default=None, metavar="SPEC",
+                   help="link faults on the publishers of the target and the controller node "
+                        "(brahma.hil.faults spec, e.g. drop=0.05,delay=2ms,nodes=controller; "
+                        "docs/reliability.md)")
     p.add_argument("--no-report", action="store_true", help="skip the HTML report")
     p.set_defaults(func=run)
 
@@ -112,6 +116,9 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--stale-after: expected a positive count, got {args.stale_after}")
     if args.sync_wait_s < 0 or args.sync_wait_s >= 1:
         raise UsageError(f"--sync-wait-s: expected 0 <= S < 1, got {args.sync_wait_s}")
+    if args.inject:
+        from brahma.hil.faults import as_spec
+        as_spec(args.inject)  # a bad spec is refused here, naming the item
     rig = load_rig(args.rig)
     token = args.token or secrets.token_urlsafe(12)
     run_dir = run_dir_for(args.out)
@@ -121,7 +128,8 @@ def run(args: argparse.Namespace) -> int:
                             degrade=args.degrade, realtime=not args.afap, rt=not args.no_rt,
                             sync_wait_s=args.sync_wait_s, params=args.params, hand=args.hand,
                             ready_timeout_s=args.ready_timeout_s,
-                            stale_after=args.stale_after, device_mode=args.device_mode)
+                            stale_after=args.stale_after, device_mode=args.device_mode,
+                            inject=args.inject)
     try:
         plan = plan_rig(rig, run_dir.resolve(), options)
     except ConfigError as e:
