@@ -134,7 +134,7 @@ def _figures(a: RunAnalysis) -> list[tuple[str, str]]:
             ax.set_ylabel(unit)
             ax.grid(alpha=0.3)
             ax.legend(fontsize=7, loc="best")
-        fig.suptitle(title, fontsize=10)
+        fig.suptitle(title, fontsize=10, y=1.03)
         out.append((title, _png(fig)))
         plt.close(fig)
     return out
