@@ -65,8 +65,10 @@ class DeviceProcess:
     """A device node process and this side's link and boards (activated on enter)."""
 
     def __init__(self, spec: DeviceSpec, sync_timeout_s: float = 1.0,
-                 stale_after: int = 50, record: int = 0) -> None:
-        """`record` > 0 keeps up to that many of the node's samples (`samples`)."""
+                 stale_after: int = 500, record: int = 0) -> None:
+        """`record` > 0 keeps up to that many of the node's samples (`samples`). `stale_after`:
+        reads without a new sample before the stream counts as dead (default 500: 2 s of 4 ms
+        reads, so a node that the shared machine stalls for a while is not taken for dead)."""
         self.spec = spec
         self.rig = f"hil-{uuid.uuid4().hex[:8]}"  # a rig of its own: no crosstalk
         port = free_local_port()

@@ -35,6 +35,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from brahma.errors import BrahmaError
 from brahma.experiments._hil_device import DeviceProcess, DeviceSpec
 from brahma.hil.boards import SimBoardSet
 from brahma.hil.gain import GainDesign, design_gain
@@ -68,6 +69,10 @@ class References(Protocol):
     """Joint references on a time grid: (len(t), 4) rad (e.g. `_hil_signals.TestSignals`)."""
 
     def sampled(self, t: np.ndarray) -> np.ndarray: ...
+
+
+class RunFaultError(BrahmaError):
+    """A run of the rig ended in a fault (its task raised: e.g. a stale device stream)."""
 
 
 @dataclass(frozen=True)
@@ -348,7 +353,7 @@ def run_finger(setup: FingerSetup, spec: RunSpec, duration_s: float,
         ex.add_task(PlantTask(node, pstate, boards, trace, sensor_tick, coupling))
         result = ex.run(ticks=n)
         if result.fault is not None:
-            raise RuntimeError(f"finger rig ({spec.label}): {result.fault.task} failed at tick "
+            raise RunFaultError(f"finger rig ({spec.label}): {result.fault.task} failed at tick "
                                f"{result.fault.tick}: {result.fault.message}\n"
                                f"{result.fault.traceback}")
         return result

@@ -22,6 +22,7 @@ from brahma.experiments._hil_finger import (
     FingerRun,
     FingerSetup,
     H,
+    RunFaultError,
     RunSpec,
     finger_setup,
     run_finger,
@@ -46,6 +47,7 @@ class FingerConfig:
     device_seed: int = 0
     extra_runs: bool = True  # the decomposition runs (nominal unit, one thread, real time)
     rig_window_s: float | None = 3.0  # H3/H4 on the rig's processes (None: not run)
+    repeats: int = 3  # runs of each clock-dependent scheduling (the median theta5 one is kept)
 
 
 def run_specs(cfg: FingerConfig) -> list[RunSpec]:
@@ -112,7 +114,7 @@ def analyse(run: FingerRun, base: FingerRun, j5: int, ref: np.ndarray) -> dict[s
         "rms_tracking_error_rad": {JOINTS[j]: rms(ref[:, j] - tr.q[:, j]) for j in range(m)},
         "max_abs_voltage_V": float(np.nanmax(np.abs(tr.u))),
         "counts_read_lag_ticks": run.counts_lag.histogram if run.counts_lag else {},
-        "timing": timing(run.run)}
+        "disturbed": disturbed(run), "timing": timing(run.run)}
     if run.spec.device is None:
         return out
     lag = run.device_lag
@@ -171,30 +173,25 @@ def h3_h4(out: ExperimentOutput, hand: HandModel, cfg: FingerConfig) -> dict[str
     t = np.arange(round(cfg.window_s * BASE_HZ)) * H
     ref = setup.signals.sampled(t)
     runs: dict[str, FingerRun] = {}
+    repeats: dict[str, list[dict[str, Any]]] = {}
     for spec in run_specs(cfg):
         progress(f"H3/H4 {spec.label}: {spec.executive} executive, "
                  f"{'real time' if spec.realtime else 'as fast as possible'}"
                  + ("" if spec.device is None else f", device {spec.device.mode} "
                     f"({spec.device.unit})"))
-        runs[spec.label] = run = run_finger(setup, spec, cfg.window_s)
-        tr = run.trace
-        cols: dict[str, np.ndarray] = {"t_s": tr.t}
-        for j, name in enumerate(JOINTS):
-            cols[f"ref_{name}_rad"] = ref[:, j]
-        for j, name in enumerate(JOINTS):
-            cols[f"q_{name}_rad"] = tr.q[:, j]
-        for j, name in enumerate(JOINTS):
-            cols[f"motor_{name}_rad"] = tr.theta_m[:, j]
-        cols["device_sample_tick"] = tr.device_tick
-        out.csv(f"h34_{slug(spec.label)}", cols)
-        out.csv(f"h34_{slug(spec.label)}_controller",
-                {"t_s": tr.tc, **{f"u_{n}_V": tr.u[:, j] for j, n in enumerate(JOINTS)},
-                 **{f"measured_{n}_rad": tr.measured[:, j] for j, n in enumerate(JOINTS)}})
+        if spec.realtime and not spec.lockstep:
+            runs[spec.label], repeats[spec.label] = _median_repeat(setup, spec, cfg,
+                                                                   runs[BASELINE])
+        else:
+            runs[spec.label] = run_finger(setup, spec, cfg.window_s)
+        _write_csv(out, runs[spec.label], ref)
     base = runs[BASELINE]
     results = {label: analyse(run, base, j5, ref) for label, run in runs.items()}
     if SYNC_REALTIME in runs:  # deterministic: the real-time run must be the same run
         results[SYNC_REALTIME]["max_abs_difference_to_as_fast_as_possible_rad"] = float(
             np.max(np.abs(runs[SYNC_REALTIME].trace.q - runs[SYNCHRONOUS].trace.q)))
+    for label, summary in repeats.items():
+        results[label]["repeats"] = summary
     _figures(out, setup, runs, results, t, ref, cfg)
     return {"finger": "IV", "physical_joint": "IV_theta5", "window_s": cfg.window_s,
             "eigenvalues": "nominal {-40, -50, -60} x 4", "coupling": "flexible",
@@ -202,6 +199,64 @@ def h3_h4(out: ExperimentOutput, hand: HandModel, cfg: FingerConfig) -> dict[str
             "signals": {JOINTS[j]: [{"amplitude_rad": mv.amplitude, "start_s": mv.start,
                                      "rise_s": mv.rise, "hold_s": mv.hold} for mv in ms]
                         for j, ms in enumerate(setup.signals.moves)}}
+
+
+def _median_repeat(setup: FingerSetup, spec: RunSpec, cfg: FingerConfig, base: FingerRun
+                   ) -> tuple[FingerRun, list[dict[str, Any]]]:
+    """`cfg.repeats` runs of a clock-dependent spec; the one with the median theta5 lag, and a
+    summary of each (a loaded machine can stall one run: the median is the typical one). A run
+    that faults (e.g. its device stalled past the stale limit) is recorded and made again, up
+    to two extra attempts; RunFaultError if none completes."""
+    j5 = setup.physical_index
+    reps: list[FingerRun] = []
+    faults: list[str] = []
+    while len(reps) < cfg.repeats and len(faults) <= 2:
+        try:
+            reps.append(run_finger(setup, spec, cfg.window_s))
+        except RunFaultError as e:
+            faults.append(str(e).splitlines()[0])
+            progress(f"H3/H4 {spec.label}: fault, made again ({faults[-1]})")
+    if not reps:
+        raise RunFaultError(f"{spec.label}: every attempt faulted: {faults}")
+    lags = [lag_ms(base.trace.q[:, j5], r.trace.q[:, j5]) for r in reps]
+    chosen = int(np.argsort(lags)[len(lags) // 2])
+    summary = [{"theta5_lag_ms": lag, "theta4_lag_ms": lag_ms(base.trace.q[:, 1], r.trace.q[:, 1]),
+                "disturbed": disturbed(r), "chosen": i == chosen}
+               for i, (r, lag) in enumerate(zip(reps, lags, strict=True))]
+    summary += [{"fault": f} for f in faults]
+    return reps[chosen], summary
+
+
+def disturbed(run: FingerRun) -> str | None:
+    """Why a real-time run's timing was far from its schedule, or None: a task's wake-up
+    latency p99 above its own period (the machine stalled it). Not for lockstep runs: their
+    values do not depend on the clock (a lockstep run slower than real time just falls
+    behind)."""
+    if not run.run.realtime or run.spec.lockstep:
+        return None
+    why = []
+    for r in run.run.reports():
+        period_us = r.divisor * H * 1e6
+        if r.latency is not None and r.latency.p99_s * 1e6 > period_us:
+            why.append(f"{r.name} wake-up latency p99 {r.latency.p99_s * 1e3:.1f} ms")
+    return "; ".join(why) or None
+
+
+def _write_csv(out: ExperimentOutput, run: FingerRun, ref: np.ndarray) -> None:
+    tr = run.trace
+    cols: dict[str, np.ndarray] = {"t_s": tr.t}
+    for j, name in enumerate(JOINTS):
+        cols[f"ref_{name}_rad"] = ref[:, j]
+    for j, name in enumerate(JOINTS):
+        cols[f"q_{name}_rad"] = tr.q[:, j]
+    for j, name in enumerate(JOINTS):
+        cols[f"motor_{name}_rad"] = tr.theta_m[:, j]
+    cols["device_sample_tick"] = tr.device_tick
+    label = slug(run.spec.label)
+    out.csv(f"h34_{label}", cols)
+    out.csv(f"h34_{label}_controller",
+            {"t_s": tr.tc, **{f"u_{n}_V": tr.u[:, j] for j, n in enumerate(JOINTS)},
+             **{f"measured_{n}_rad": tr.measured[:, j] for j, n in enumerate(JOINTS)}})
 
 
 def _figures(out: ExperimentOutput, setup: FingerSetup, runs: dict[str, FingerRun],

@@ -170,6 +170,31 @@ def h3_h4(out: ExperimentOutput, m: dict[str, Any]) -> None:
              "the RMS difference to it (mrad).")
     out.table(["run", *[f"lag {j}" for j in joints], *[f"RMS Δ {j}" for j in joints],
                "max |u| (V)"], rows)
+    notes = []
+    repeated = {label: [x for x in r["repeats"] if "fault" not in x]
+                for label, r in runs.items() if r.get("repeats")}
+    faults = {label: [x["fault"] for x in r["repeats"] if "fault" in x]
+              for label, r in runs.items() if r.get("repeats")}
+    n_rep = max((len(v) for v in repeated.values()), default=0)
+    if n_rep > 1:
+        notes.append("Each run whose values depend on the clock (real time, not lockstep) was "
+                     f"made {n_rep} times; the one with the median θ5 lag is the one shown and "
+                     "analysed (θ5 lags of the repeats: "
+                     + "; ".join(f"{label} " + ", ".join(f"{r['theta5_lag_ms']:+.2f}"
+                                                          for r in reps)
+                                 for label, reps in repeated.items()) + " ms).")
+    if any(faults.values()):
+        notes.append("Attempts that faulted and were made again: " + "; ".join(
+            f"{label}: {f}" for label, fs in faults.items() for f in fs) + ".")
+    bad = {label: r["disturbed"] for label, r in runs.items() if r.get("disturbed")}
+    bad |= {f"{label}, repeat {i + 1}": r["disturbed"] for label, reps in repeated.items()
+            for i, r in enumerate(reps) if r["disturbed"] and not r["chosen"]}
+    if bad:
+        notes.append("Disturbed real-time runs (a task woke up later than its own period at "
+                     "the 99th percentile: the shared machine stalled it): "
+                     + "; ".join(f"{k}: {v}" for k, v in bad.items()) + ".")
+    if notes:
+        out.text(" ".join(notes))
     _lag_sources(out, runs)
 
 

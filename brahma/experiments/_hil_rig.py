@@ -96,7 +96,11 @@ def run_rig(run: RigRun, duration_s: float) -> dict[str, Any]:
                 str(rig_file(run.rig, d)), "--duration", repr(duration_s), "--out",
                 str(d / "run"), "--headless", "--no-report", "--params", str(params_file(d)),
                 "--token", "hil", *run.args]
-        proc = subprocess.run(argv, capture_output=True, text=True, timeout=RUN_TIMEOUT_S)
+        try:
+            proc = subprocess.run(argv, capture_output=True, text=True, timeout=RUN_TIMEOUT_S)
+            code, text = proc.returncode, proc.stdout + proc.stderr
+        except subprocess.TimeoutExpired:
+            code, text = None, f"brahma run did not end within {RUN_TIMEOUT_S} s"
         q = np.full((n, len(AMPLITUDE)), np.nan)
         events: list[dict[str, Any]] = []
         log_path = d / "run" / "target.mcap"
@@ -107,8 +111,8 @@ def run_rig(run: RigRun, duration_s: float) -> dict[str, Any]:
                 keep = sig.ticks < n
                 q[sig.ticks[keep]] = sig.values[keep]
             events = [t for t in log.timing if t.get("kind") == "event"]
-    tail = (proc.stdout + proc.stderr).strip().splitlines()
-    return {"exit_code": proc.returncode, "outcome": tail[-1] if tail else "", "q": q,
+    tail = text.strip().splitlines()
+    return {"exit_code": code, "outcome": tail[-1] if tail else "", "q": q,
             "events": events, "ticks_logged": int(np.sum(np.all(np.isfinite(q), axis=1)))}
 
 

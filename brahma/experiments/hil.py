@@ -39,7 +39,7 @@ class HilConfig:
         """Short windows and no decomposition runs (the tests' variant)."""
         return cls(MotorConfig(window_s=2.0, realtime=False),
                    FingerConfig(window_s=2.0, signal_scale=0.5, extra_runs=False,
-                                rig_window_s=None))
+                                rig_window_s=None, repeats=1))
 
 
 def run(out: ExperimentOutput, config: HilConfig | None = None) -> None:
