@@ -107,7 +107,12 @@ def test_classical_with_the_dashboard(tmp_path):
                 "controller -&gt; target (DAC commands)", "round trip"):
         assert row in report
     remote = a.link["remote"]
-    assert remote["counts"]["commands"] > 0.9 * remote["counts"]["frames_sent"] > 400
+    frames = remote["counts"]["frames_sent"]
+    assert frames == 500  # 2 s at 250 Hz
+    # the node answered (nearly) every frame; a command that came with a newer one in the
+    # same tick is superseded, not applied
+    assert remote["controller_to_target"]["received"] >= 0.9 * frames
+    assert remote["counts"]["commands"] > 0.5 * frames
     assert a.controller is not None and a.controller["exit_reason"] == "STOP command"
     assert text.count("[run] t ") >= 1  # progress lines while it ran
 
