@@ -99,6 +99,10 @@ def test_kill_device_node_stale_stream_safe_state(tmp_path):
     assert codes.ticks[-1] == end and np.all(codes.values[-1] == ZERO)
     assert np.abs(volts.values[:-1]).max() > 0
     assert outcome.clean["controller"]  # STOPped by the target at the end
+    # until the kill the free-running device was in the loop: its counts moved the joint
+    j = log.metadata["joints"].index("IV_theta5")
+    assert np.abs(log.signals["counts"].values[:, j]).max() > 100
+    assert np.abs(log.signals["motor_angle"].values[:, j]).max() > 0.05
 
 
 def test_kill_target_nodes_notice_and_hold_0v(tmp_path):

@@ -117,10 +117,15 @@ def test_classical_with_the_dashboard(tmp_path):
     assert text.count("[run] t ") >= 1  # progress lines while it ran
 
 
-def test_hybrid(tmp_path, capsys):
+def test_hybrid_in_lockstep(tmp_path, capsys):
+    """The device node advances one period per plant step, so the loop through the physical
+    joint is the same on any machine (free-running, on a loaded machine, the device's counts
+    come late and the loop through it can go unstable; the free-running device is in
+    test_rig_kill.py)."""
     out = tmp_path / "run"
-    code, text = brahma_run_here("hybrid", out, capsys, "--headless")
-    a, report = check_run("hybrid", out, code, text)
+    code, text = brahma_run_here("hybrid", out, capsys, "--headless", "--afap",
+                                 "--device-mode", "lockstep")
+    a, report = check_run("hybrid", out, code, text, max_error=0.05, min_reached=0.9)
     assert "device 6 (node 22) -&gt; target (counts)" in report
     j = a.joints.index("IV_theta5")
     meta = read_log(out / "target.mcap").metadata
