@@ -37,7 +37,7 @@ HEADINGS = {
     "H1": "## H1: motor model in real time (Fig. 5.7-5.10)",
     "H2": "## H2: simulated and physical motor, simultaneously (Fig. 5.13-5.19)",
     "H3_H4": "## H3 and H4: classical and hybrid HIL of one finger (Fig. 5.21-5.27)",
-    "rig": "### H3 and H4 on the rig's processes (`brahma run`)",
+    "rig": "### H3 on the rig's processes (`brahma run`): the controller on its own node",
 }
 
 
@@ -318,9 +318,8 @@ def rig(out: ExperimentOutput, m: dict[str, Any]) -> None:
     r = m["reference"]
     out.text(
         "The same finger on the rig as processes: the controller on its own controller node "
-        "(the thesis's control hardware) and, in the hybrid rig, θ5's actuator on a device node "
-        "coupled by the rig's own hybrid coupling (`brahma.hil.remote_io`), each `brahma run` "
-        "with the bundled rig reduced to finger IV. The rig's target plays the target's own "
+        "(the thesis's control hardware), each `brahma run` with the bundled classical rig "
+        "reduced to finger IV. The rig's target plays the target's own "
         f"references, so the reference here is its half-wave sine ({r['omega']} rad/s from "
         f"t = {r['t0']} s, amplitudes {r['amplitude']} rad), and the comparison is with the "
         "in-process classical run in the synchronous scheduling for that reference.")
@@ -345,16 +344,9 @@ def rig(out: ExperimentOutput, m: dict[str, Any]) -> None:
                  "board's would: a delay inside the servo loop, which moves the responses by "
                  "the lags in the table.")
     for label, x in m["runs"].items():
-        if x["rig"] == "hybrid":
-            out.text(
-                f"The hybrid rig run ({label}) adds the device's θ5 path (the rig's hybrid "
-                "coupling and the device's free clock) and two more processes on this 2-core "
-                f"machine: its watchdog fired {x['watchdog_events']} time(s) (commands late by "
-                "two controller periods; with --degrade the outputs sat at 0 V until commands "
-                f"returned), and its joints differ from the in-process run by up to "
-                f"{_f(x['max_abs_difference_rad'])} rad, so its lags mix those outages with "
-                "the scheduling; the chapter's own hybrid runs above measure the scheduling "
-                "alone.")
+        if x["exit_code"] != 0:
+            out.text(f"The rig run \"{label}\" did not complete (exit code {x['exit_code']}, "
+                     f"{x['compared_ticks']} ticks logged before it ended): {x['outcome']}")
 
 
 def _ahead_percent(run: dict[str, Any]) -> float:
@@ -416,7 +408,7 @@ def limits(out: ExperimentOutput) -> None:
         "comparison is with its qualitative statements only.\n"
         "- The main H3/H4 runs keep the controller in the target process (the thesis's target "
         "ran plant and controller on one board too). The rig runs (`brahma run`) put it on its "
-        "own node but play the target's half-wave sine, not the test signals; the hybrid rig "
-        "run uses --degrade, so that a watchdog trip on this machine (commands late by two "
-        "controller periods) does not end it - its trips are counted in the table.")
+        "own node but play the target's half-wave sine, not the test signals; the rig's own "
+        "hybrid configuration (controller node and device node as processes) is not run here: "
+        "on this 2-core machine it tripped its watchdog and stale-stream checks.")
 

@@ -65,8 +65,8 @@ def run(out: ExperimentOutput, config: HilConfig | None = None) -> None:
     rep.h3_h4(out, h34)
     if cfg.finger.rig_window_s is not None:
         rep.heading(out, "rig")
-        out.metrics["H3_H4_rig"] = rig_section(out, hand, cfg.finger.rig_window_s)
-        rep.rig(out, out.metrics["H3_H4_rig"])
+        out.metrics["H3_rig"] = rig_section(out, hand, cfg.finger.rig_window_s)
+        rep.rig(out, out.metrics["H3_rig"])
     rep.thesis(out, out.metrics)
     rep.limits(out)
     progress("done")
