@@ -91,7 +91,9 @@ def h1(out: ExperimentOutput, m: dict[str, Any]) -> None:
         "DAC, which the offline run leaves out. The error itself is the Appendix C servo's: "
         "its closed loop on this motor is slow (continuous poles near −12.8 ± 12.4j and −199 "
         "rad/s, `brahma.control.appendix_c.closed_loop_poles`), so it lags the 5 rad/s sine "
-        f"by {sine['lag_ms']:.0f} ms (cross-correlation) and rounds the pulse. Timing: the "
+        f"by {sine['lag_ms']:.0f} ms (cross-correlation) and rounds the pulse. The torque's "
+        "250 Hz sawtooth is the DAC's 4 ms sample and hold seen through the reduced armature, "
+        "whose current follows the voltage at once. Timing: the "
         "counts the controller read were always those of its own tick (synchronous mode); "
         "late ticks were caught up (policy catch_up), so the values do not depend on them.")
 
