@@ -85,6 +85,10 @@ def main() -> int:
     summary = next(r for r in reversed(log.timing) if r.get("kind") == "summary")
     remote = link.get("remote") or {}
     ctl = link.get("controller") or {}
+    if (run_dir / "controller.mcap").is_file():  # the node's final figures, not its last report
+        done = [r for r in read_log(run_dir / "controller.mcap").timing
+                if r.get("kind") == "summary"]
+        ctl = done[-1] if done else ctl
     print(f"rig {args.rig}: {args.seconds:g} s, real-time settings "
           f"{'off' if args.no_rt else 'on'}, watchdog policy "
           f"{'stop' if args.stop else 'degrade'}; start-up {started:.1f} s; run "

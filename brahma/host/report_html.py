@@ -173,8 +173,11 @@ def timing_rows(timing: dict[str, Any] | None) -> list[list[Any]]:
     return rows
 
 
-def link_rows(link: dict[str, Any] | None) -> list[list[Any]]:
-    """Per direction: messages, lost, one-way latency p50/p99/max (us)."""
+def link_rows(link: dict[str, Any] | None,
+              controller: dict[str, Any] | None = None) -> list[list[Any]]:
+    """Per direction: messages, lost, one-way latency p50/p99/max (us). The target -> controller
+    direction from the controller node's final summary if there is one (its log), else from
+    its last periodic report to the target."""
     if not link:
         return []
     rows = []
@@ -188,7 +191,7 @@ def link_rows(link: dict[str, Any] | None) -> list[list[Any]]:
                      _us(lat, "max_s")])
 
     remote = link.get("remote") or {}
-    ctl = link.get("controller") or {}
+    ctl = controller or link.get("controller") or {}
     add("target -> controller (sensor frames)", ctl.get("target_to_controller"))
     add("controller -> target (DAC commands)", remote.get("controller_to_target"))
     rtt = remote.get("rtt")
@@ -226,7 +229,7 @@ def write_report(run_dir: Path, analysis: RunAnalysis, facts: dict[str, Any]) ->
         timing_rows(a.timing)))
     parts.append("<h2>Link: latency and loss per direction</h2>" + _table(
         ["stream", "messages", "lost", "duplicates", "p50 us", "p99 us", "max us"],
-        link_rows(a.link)))
+        link_rows(a.link, a.controller)))
     remote = (a.link or {}).get("remote") or {}
     if remote.get("command_delay_ticks"):
         parts.append("<p>Ticks from a sensor frame to its command on the DAC pins (ticks: "
