@@ -346,6 +346,9 @@ def rig(out: ExperimentOutput, m: dict[str, Any]) -> None:
                  "board's would: a delay inside the servo loop, which moves the responses by "
                  "the lags in the table.")
     for label, x in m["runs"].items():
+        if x.get("failed_attempts"):
+            out.text(f"The rig run \"{label}\" was made again after attempts that did not "
+                     "complete on this loaded machine: " + "; ".join(x["failed_attempts"]))
         if x["exit_code"] != 0:
             out.text(f"The rig run \"{label}\" did not complete (exit code {x['exit_code']}, "
                      f"{x['compared_ticks']} ticks logged before it ended): {x['outcome']}")

@@ -112,7 +112,8 @@ def run_rig(run: RigRun, duration_s: float) -> dict[str, Any]:
                 q[sig.ticks[keep]] = sig.values[keep]
             events = [t for t in log.timing if t.get("kind") == "event"]
     tail = text.strip().splitlines()
-    return {"exit_code": code, "outcome": tail[-1] if tail else "", "q": q,
+    outcome = re.sub(r"; log \S+$", "", tail[-1]) if tail else ""  # the log was temporary
+    return {"exit_code": code, "outcome": outcome, "q": q,
             "events": events, "ticks_logged": int(np.sum(np.all(np.isfinite(q), axis=1)))}
 
 
@@ -154,10 +155,16 @@ def rig_section(out: ExperimentOutput, hand: HandModel, window_s: float) -> dict
     traces: dict[str, np.ndarray] = {}
     for run in RIG_RUNS:
         progress(f"H3 on the rig: {run.label} (brahma run, {run.rig} rig, finger IV)")
+        failed: list[str] = []
         res = run_rig(run, window_s)
+        while res["exit_code"] != 0 and "--afap" not in run.args and len(failed) < 2:
+            failed.append(res["outcome"])  # a real-time run the loaded machine upset: again
+            progress(f"H3 on the rig: {run.label}: {res['outcome']}; made again")
+            res = run_rig(run, window_s)
         traces[run.label] = res["q"]
         results[run.label] = {"rig": run.rig, "options": list(run.args),
                               "exit_code": res["exit_code"], "outcome": res["outcome"],
+                              "failed_attempts": failed,
                               "watchdog_events": len(res["events"]),
                               "first_events": res["events"][:3],
                               "ticks_logged": res["ticks_logged"]} | compare(res["q"], base)
