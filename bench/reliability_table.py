@@ -66,7 +66,8 @@ def run_tests(full: bool, select: str | None) -> tuple[list[dict], dict[str, dic
     """(rows, outcome per test id, pytest's summary line, exit code)."""
     with tempfile.TemporaryDirectory() as tmp:
         rec = Path(tmp) / "rows.jsonl"
-        env = dict(os.environ, BRAHMA_RELIABILITY_RECORD=str(rec))
+        env = dict(os.environ, BRAHMA_RELIABILITY_RECORD=str(rec),
+                   COLUMNS="1000")  # else pytest cuts the reason off its FAILED lines
         if full:
             env["BRAHMA_RELIABILITY_FULL"] = "1"
         cmd = [sys.executable, "-m", "pytest", "tests/reliability", "-q", "-p",

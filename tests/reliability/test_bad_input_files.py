@@ -3,8 +3,9 @@ and impossible eigenvalue requests. Each must be refused at the edge with a Conf
 CLI: exit code 2, "brahma CMD: error: ...", no traceback) whose message names what was wrong;
 nothing else may escape.
 
-The mutation tests walk every leaf of the bundled files. Cases marked xfail(strict) are real
-gaps, reported to the lead (an exception other than ConfigError reaches the user)."""
+The mutation tests walk every leaf of the bundled files. The gaps they found first (non-UTF-8
+files, unhashable rig values, a boolean schema_version, .npy and corrupt .npz files) are fixed:
+`brahma.files` reads every TOML and .npz input."""
 
 import copy
 import tomllib
@@ -111,14 +112,10 @@ def test_physically_impossible_hands_never_start_a_run(tmp_path, capsys, record,
            data_lost="-", state="no run (loader checks signs, not plausibility)")
 
 
-NOT_UTF8 = pytest.mark.xfail(strict=True, raises=UnicodeDecodeError, reason="reported: a file "
-                             "that is not UTF-8 makes tomllib raise UnicodeDecodeError, which "
-                             "the hand, rig and parameter file loaders do not catch")
-
 
 @pytest.mark.parametrize("content, words", [
     (b"[fingers.I\n", "not valid TOML"),
-    pytest.param(b"\x00\xff\xfe", "not valid TOML", marks=NOT_UTF8),
+    b"\x00\xff\xfe", "not valid TOML",
     (HAND_TEXT.replace("schema_version = 1", "schema_version = 2").encode(), "schema_version"),
 ], ids=["toml", "binary", "version"])
 def test_unreadable_hand_files(tmp_path, capsys, content, words):
@@ -141,9 +138,6 @@ def rig_leaves(tree, path=()):
 
 RIGS = {name: tomllib.loads((RIGS_DIR / f"{name}.toml").read_text()) for name in bundled_rigs()}
 FREE_TEXT = {"description", "name"}  # any identifier / text is a valid value
-UNHASHABLE = pytest.mark.xfail(strict=True, raises=TypeError, reason="reported: a list or table "
-                               "as controller.node / actuators[].joint / .node raises TypeError "
-                               "(unhashable) in brahma.hil.rig instead of a ConfigError")
 
 
 def key_of(path):
@@ -151,8 +145,8 @@ def key_of(path):
 
 
 @pytest.mark.parametrize("bad", ["x", -1, 0, float("nan"), 10**9, "tcp/127.0.0.1:99999",
-                                 pytest.param([], marks=UNHASHABLE),
-                                 pytest.param({}, marks=UNHASHABLE)],
+                                 [],
+                                 {}],
                          ids=["str", "-1", "0", "nan", "1e9", "endpoint", "list", "table"])
 def test_every_rig_value_of_a_wrong_kind_is_refused_naming_its_key(bad, record):
     n = 0
@@ -191,8 +185,6 @@ def test_every_rig_key_removed_is_named_unless_optional():
                 assert path[-1] in optional, (name, path)
 
 
-@pytest.mark.xfail(strict=True, reason="reported: schema_version = true is taken as 1 "
-                   "(bool is an int in Python)")
 def test_a_boolean_schema_version_is_refused():
     with pytest.raises(ConfigError, match="schema_version"):
         parse_rig({**RIGS["sil"], "schema_version": True})
@@ -200,7 +192,7 @@ def test_a_boolean_schema_version_is_refused():
 
 @pytest.mark.parametrize("content, words", [
     (b"[rates\n", "not valid TOML"),
-    pytest.param(b"\xff\xfe\x00", "not valid TOML", marks=NOT_UTF8),
+    b"\xff\xfe\x00", "not valid TOML",
     (b"schema_version = 1\n", "missing key(s)"),
 ], ids=["toml", "binary", "keys"])
 def test_unreadable_rig_files(tmp_path, content, words):
@@ -214,11 +206,6 @@ def test_unreadable_rig_files(tmp_path, content, words):
 # --------------------------------------------------------------------------- parameter files
 
 SPECS = param_specs(4)
-KNOWN_GAP_NPY = pytest.mark.xfail(strict=True, raises=TypeError, reason="reported: K = "
-                                  "'x.npy' (np.load gives an array, not an archive) raises "
-                                  "TypeError in target_params/linear_model instead of ConfigError")
-KNOWN_GAP_ZIP = pytest.mark.xfail(strict=True, reason="reported: a corrupt .npz raises "
-                                  "zipfile.BadZipFile instead of ConfigError")
 
 
 @pytest.fixture
@@ -254,9 +241,9 @@ def files(tmp_path):
     (".toml", 'K = "shape.npz"', "got shape (2, 2)"),
     (".toml", 'K = "nan.npz"', "'K': value nan at index (0, 0)"),
     (".toml", 'K = "noK.npz"', "has no array 'K'"),
-    pytest.param(".toml", 'K = "k.npy"', "cannot read K", marks=KNOWN_GAP_NPY),
-    pytest.param(".toml", 'K = "corrupt.npz"', "cannot read K", marks=KNOWN_GAP_ZIP),
-    pytest.param(".toml", b"\x00\xff", "not valid TOML", marks=NOT_UTF8),
+    ".toml", 'K = "k.npy"', "cannot read K",
+    ".toml", 'K = "corrupt.npz"', "cannot read K",
+    ".toml", b"\x00\xff", "not valid TOML",
 ])
 def test_bad_parameter_files_name_the_parameter(files, record, suffix, content, words):
     f = files / f"params{suffix}"
@@ -315,9 +302,8 @@ def test_an_ill_conditioned_assignment_is_refused_by_cond_max(tmp_path, capsys, 
 @pytest.mark.parametrize("make, words", [
     (lambda p: p.write_text("hello"), "not a readable .npz"),
     (lambda p: np.savez(p, A=np.eye(2)), "missing array"),
-    pytest.param(lambda p: np.save(p, np.eye(2)), "not a readable", marks=KNOWN_GAP_NPY),
-    pytest.param(lambda p: p.write_bytes(b"PK\x03\x04 nope"), "not a readable",
-                 marks=KNOWN_GAP_ZIP),
+    (lambda p: np.save(p, np.eye(2)), "not a readable"),
+    (lambda p: p.write_bytes(b"PK\x03\x04 nope"), "not a readable"),
 ], ids=["text", "missing", "npy", "corrupt-zip"])
 def test_bad_model_files_exit_2(tmp_path, capsys, make, words):
     bad = tmp_path / "bad.npz"
