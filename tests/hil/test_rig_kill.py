@@ -80,7 +80,9 @@ def test_kill_controller_node_target_watchdog_holds_0v(tmp_path):
 
 
 def test_kill_device_node_stale_stream_safe_state(tmp_path):
-    launcher = launch("hybrid", tmp_path, 20.0, degrade=True)  # (no spurious watchdog stop)
+    # degrade, and a stale limit of 200 ms: a loaded machine may starve the device (or the
+    # controller) for tens of ms, which must not end the run before the kill
+    launcher = launch("hybrid", tmp_path, 20.0, degrade=True, stale_after=200)
     try:
         k0 = running_tick(launcher, 600)
         kill_process(launcher.nodes["device_IV_theta5"], signal.SIGKILL)
@@ -106,7 +108,7 @@ def test_kill_device_node_stale_stream_safe_state(tmp_path):
 
 
 def test_kill_target_nodes_notice_and_hold_0v(tmp_path):
-    launcher = launch("hybrid", tmp_path, 20.0, degrade=True)
+    launcher = launch("hybrid", tmp_path, 20.0, degrade=True, stale_after=200)
     try:
         running_tick(launcher, 600)
         launcher.client.close()
