@@ -65,6 +65,7 @@ from brahma.hil.target_external import TargetControl
 from brahma.hil.target_params import ParamsFile, load_params_file, param_specs
 from brahma.io.device_board import COMMAND_TOPIC, DeviceLinkError
 from brahma.io.encoder import EncoderModel
+from brahma.io.quadrature import QuadratureBoard
 from brahma.model.params import HandModel, load_hand
 from brahma.rt import OverrunPolicy, RtSettings, RunStatus
 from brahma.rt.rtsetup import apply_thread, restore_thread
@@ -130,7 +131,7 @@ class RigTarget:
             raise
         try:
             joints = rig.joint_names
-            self.devices = {j: c for j, c in device_channels(rig).items()}
+            self.devices = device_channels(rig)  # physical joint -> device channel
             encoder = EncoderModel.from_actuator(hand.actuator)
             self.boards = RigBoardSet(len(joints), encoder, link=self.link,
                                       devices={joints.index(j): c
@@ -315,9 +316,10 @@ class RigTarget:
                         f"{msg.body.text}")
                 self.controller_statuses.append(line)
                 print(f"[target] {line}", file=self.out, flush=True)
+        per = QuadratureBoard.n_channels
         for j, c in self.devices.items():
-            quad = self.boards.device_quads[self.rig.joint_names.index(j) // 4]
-            for msg in quad.statuses(self.rig.joint_names.index(j) % 4):
+            k = self.rig.joint_names.index(j)
+            for msg in self.boards.device_quads[k // per].statuses(k % per):
                 line = f"device channel {c}: {msg.body.text}"
                 self.device_statuses.append(line)
                 print(f"[target] {line}", file=self.out, flush=True)
@@ -353,6 +355,9 @@ class RigTarget:
         if self._error is not None:
             out["error"] = f"{type(self._error).__name__}: {self._error}"
         out["link"] = self.link_summary()
+        if self.link_fifo is not None:
+            out["link_threads_sched_fifo"] = {"ok": self.link_fifo.ok,
+                                              "detail": self.link_fifo.detail}
         return out
 
     def close(self) -> None:
