@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from brahma.errors import ConfigError
+from brahma.files import read_npz
 
 _MATRICES = ("A", "B", "C", "D")
 _NAMES = ("state_names", "input_names", "output_names")
@@ -118,13 +119,7 @@ def _as_names(value, count: int, key: str, prefix: str, source: str) -> tuple[st
 def load_linear_model(path: str | Path) -> LinearModel:
     """Read a model `.npz` (format in the module docstring); errors name the missing array."""
     path = Path(path)
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            contents = {k: data[k] for k in data.files}
-    except FileNotFoundError:
-        raise ConfigError(f"model file {path} does not exist") from None
-    except (OSError, ValueError) as exc:
-        raise ConfigError(f"model file {path} is not a readable .npz archive ({exc})") from None
+    contents = read_npz(path, "model file")
     for key in (*_MATRICES, *_NAMES):
         if key not in contents:
             raise ConfigError(f"model file {path}: missing array {key!r} "

@@ -8,12 +8,12 @@ or physical (thesis Fig. 1.1, §0 configurations), the rates and the link endpoi
 from __future__ import annotations
 
 import re
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from brahma.errors import ConfigError
+from brahma.files import read_toml
 from brahma.model.params import FINGERS, JOINTS
 from brahma.model.urdf import select_fingers
 
@@ -146,6 +146,9 @@ def _actuators(entries: Any, joints: list[str], nodes: dict[str, Node],
         where = f"actuators[{i}]"
         _keys(entry, where, {"joint", "node"})
         joint, node = entry["joint"], entry["node"]
+        for key, value in (("joint", joint), ("node", node)):
+            if not isinstance(value, str):
+                raise ConfigError(f"{where}.{key}: expected a name (string), got {value!r}")
         if joint not in wiring:
             raise ConfigError(f"{where}.joint: {joint!r} is not a joint of this rig's fingers "
                               f"(expected one of {joints})")
@@ -166,7 +169,7 @@ def parse_rig(data: dict, path: Path | None = None) -> Rig:
     """Validate a parsed rig tree."""
     _keys(data, "rig file", {"schema_version", "name", "plant", "rates", "controller", "nodes"},
           {"description", "actuators", "link"})
-    if data["schema_version"] != SCHEMA_VERSION:
+    if type(data["schema_version"]) is not int or data["schema_version"] != SCHEMA_VERSION:
         raise ConfigError(f"schema_version: expected {SCHEMA_VERSION}, "
                           f"got {data['schema_version']!r}")
     name = data["name"]
@@ -188,6 +191,8 @@ def parse_rig(data: dict, path: Path | None = None) -> Rig:
     target = next(n.name for n in nodes.values() if n.role == "target")
     ctrl = data["controller"]
     _keys(ctrl, "controller", {"node"})
+    if not isinstance(ctrl["node"], str):
+        raise ConfigError(f"controller.node: expected a node name, got {ctrl['node']!r}")
     if ctrl["node"] not in nodes:
         raise ConfigError(f"controller.node: unknown node {ctrl['node']!r}; "
                           f"nodes are {sorted(nodes)}")
@@ -224,12 +229,7 @@ def load_rig(name_or_path: str | Path) -> Rig:
     """A bundled rig by name (`sil`, `classical`, `hybrid`, `prototyping`) or a TOML file."""
     text = str(name_or_path)
     path = RIGS_DIR / f"{text}.toml" if text in bundled_rigs() else Path(text)
-    try:
-        with path.open("rb") as fh:
-            data = tomllib.load(fh)
-    except FileNotFoundError as exc:
+    if not path.exists():
         raise ConfigError(f"rig {text!r}: no such file, and not a bundled rig "
-                          f"({', '.join(bundled_rigs())})") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
-    return parse_rig(data, path)
+                          f"({', '.join(bundled_rigs())})")
+    return parse_rig(read_toml(path, "rig file"), path)

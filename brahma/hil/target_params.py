@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from brahma.errors import ConfigError
+from brahma.files import read_npz
 from brahma.hil.scenario import REFERENCE_KINDS, Scenario, step_amplitudes
 from brahma.rt.params import ParamServer, ParamSpec, validate
 
@@ -92,13 +93,13 @@ def _resolve(name: str, value: Any, base: Path, specs: Mapping[str, ParamSpec],
     if name == "K" and isinstance(value, str):
         path = (base / value) if not Path(value).is_absolute() else Path(value)
         try:
-            with np.load(path, allow_pickle=False) as z:
-                if "K" not in z.files:
-                    raise ConfigError(f"{where}: {path} has no array 'K' "
-                                      f"(arrays: {', '.join(z.files)})")
-                value = z["K"]
-        except (OSError, ValueError) as exc:
-            raise ConfigError(f"{where}: cannot read K from {path}: {exc}") from None
+            arrays = read_npz(path, "K file")
+        except ConfigError as exc:
+            raise ConfigError(f"{where}: cannot read K: {exc}") from None
+        if "K" not in arrays:
+            raise ConfigError(f"{where}: {path} has no array 'K' "
+                              f"(arrays: {', '.join(arrays)})")
+        value = arrays["K"]
     return validate(name, specs[name], value)
 
 
@@ -106,9 +107,13 @@ def load_params_file(path: str | Path, specs: Mapping[str, ParamSpec]) -> Params
     """Read and validate a parameter file (format in the module docstring)."""
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_bytes().decode("utf-8")
     except OSError as exc:
         raise ConfigError(f"parameter file {path}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"parameter file {path}: not valid "
+                          f"{'JSON' if path.suffix == '.json' else 'TOML'} (not UTF-8: {exc})"
+                          ) from None
     try:
         data = json.loads(text) if path.suffix == ".json" else tomllib.loads(text)
     except (json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:

@@ -3,7 +3,6 @@ immutable `HandModel` and validated at the edge."""
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -11,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from brahma.errors import ConfigError
+from brahma.files import read_toml
 
 DEFAULT_PARAMS = Path(__file__).parent / "data" / "brahma_hand.toml"
 FINGERS = ("I", "II", "III", "IV", "V")
@@ -266,7 +266,7 @@ def parse_hand(data: dict, path: Path = DEFAULT_PARAMS) -> HandModel:
     """Validate a parsed parameter tree and build the `HandModel`."""
     _Reader.keys(data, "parameter file",
                  {"schema_version", "sources", "environment", "actuator", "fingers"})
-    if data["schema_version"] != SCHEMA_VERSION:
+    if type(data["schema_version"]) is not int or data["schema_version"] != SCHEMA_VERSION:
         raise ConfigError(f"schema_version: expected {SCHEMA_VERSION}, "
                           f"got {data['schema_version']!r}")
     sources = data["sources"]
@@ -301,11 +301,4 @@ def parse_hand(data: dict, path: Path = DEFAULT_PARAMS) -> HandModel:
 def load_hand(path: str | Path | None = None) -> HandModel:
     """Load and validate a hand parameter file (default: the bundled BRAHMA hand)."""
     p = Path(path) if path is not None else DEFAULT_PARAMS
-    try:
-        with p.open("rb") as fh:
-            data = tomllib.load(fh)
-    except FileNotFoundError as exc:
-        raise ConfigError(f"parameter file not found: {p}") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{p}: not valid TOML: {exc}") from exc
-    return parse_hand(data, p)
+    return parse_hand(read_toml(p, "parameter file"), p)

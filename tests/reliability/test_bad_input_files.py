@@ -115,7 +115,7 @@ def test_physically_impossible_hands_never_start_a_run(tmp_path, capsys, record,
 
 @pytest.mark.parametrize("content, words", [
     (b"[fingers.I\n", "not valid TOML"),
-    b"\x00\xff\xfe", "not valid TOML",
+    (b"\x00\xff\xfe", "not valid TOML"),
     (HAND_TEXT.replace("schema_version = 1", "schema_version = 2").encode(), "schema_version"),
 ], ids=["toml", "binary", "version"])
 def test_unreadable_hand_files(tmp_path, capsys, content, words):
@@ -145,8 +145,7 @@ def key_of(path):
 
 
 @pytest.mark.parametrize("bad", ["x", -1, 0, float("nan"), 10**9, "tcp/127.0.0.1:99999",
-                                 [],
-                                 {}],
+                                 [], {}],
                          ids=["str", "-1", "0", "nan", "1e9", "endpoint", "list", "table"])
 def test_every_rig_value_of_a_wrong_kind_is_refused_naming_its_key(bad, record):
     n = 0
@@ -192,7 +191,7 @@ def test_a_boolean_schema_version_is_refused():
 
 @pytest.mark.parametrize("content, words", [
     (b"[rates\n", "not valid TOML"),
-    b"\xff\xfe\x00", "not valid TOML",
+    (b"\xff\xfe\x00", "not valid TOML"),
     (b"schema_version = 1\n", "missing key(s)"),
 ], ids=["toml", "binary", "keys"])
 def test_unreadable_rig_files(tmp_path, content, words):
@@ -241,9 +240,9 @@ def files(tmp_path):
     (".toml", 'K = "shape.npz"', "got shape (2, 2)"),
     (".toml", 'K = "nan.npz"', "'K': value nan at index (0, 0)"),
     (".toml", 'K = "noK.npz"', "has no array 'K'"),
-    ".toml", 'K = "k.npy"', "cannot read K",
-    ".toml", 'K = "corrupt.npz"', "cannot read K",
-    ".toml", b"\x00\xff", "not valid TOML",
+    (".toml", 'K = "k.npy"', "cannot read K"),
+    (".toml", 'K = "corrupt.npz"', "cannot read K"),
+    (".toml", b"\x00\xff", "not valid TOML"),
 ])
 def test_bad_parameter_files_name_the_parameter(files, record, suffix, content, words):
     f = files / f"params{suffix}"
