@@ -101,7 +101,7 @@ def test_limits_are_checked_and_come_from_the_hand_file():
     with pytest.raises(ConfigError, match="no joint"):
         SafetyLimits.from_hand(load_hand(), ["VI_theta3"])
     lim = SafetyLimits.from_hand(load_hand(), ["III_theta5", "V_theta3"])
-    assert lim.lower.tolist() == [0.0, -0.5] and lim.upper.tolist() == [1.75, 0.5]
+    assert lim.lower.tolist() == [0.0, -0.7] and lim.upper.tolist() == [1.75, 0.7]
     assert lim.gear_ratio == 19.0
 
 
@@ -138,26 +138,29 @@ def first_tick_beyond(target, joint, limit):
     return int(over[0]) if over.size else None
 
 
-def test_the_default_eq_4_17_step_drives_the_thumb_abduction_past_its_range_and_stops(record):
-    # V_theta3's step (0.61 rad, Eq. 4.17) is beyond the hand file's range of motion
-    # (+-0.5 rad): the monitor stops the run as the joint crosses 0.55 rad
-    target = target_with_monitor(Scenario())
+def test_a_step_past_the_thumb_abduction_range_stops_the_run(record):
+    # V_theta3 (range +-0.7 rad in the hand file) commanded to 0.85 rad: the monitor stops the
+    # run as the joint crosses 0.75 rad (range + margin)
+    names = Target(Scenario(), AFAP).joint_names
+    amp = step_amplitudes(names)
+    amp[names.index("V_theta3")] = 0.85
+    target = target_with_monitor(Scenario(amplitude=tuple(amp)))
     result = target.run(duration_s=2.0)
     trip = assert_safe_state(target, result, "joint_limit", "V_theta3")
-    assert 0.55 < trip.value < 0.61
+    assert 0.75 < trip.value < 0.85
     assert 0.5 < result.run.fault.tick * 1e-3 < 0.8  # after the step at 0.5 s
-    crossed = first_tick_beyond(target, "V_theta3", 0.55)
+    crossed = first_tick_beyond(target, "V_theta3", 0.75)
     assert crossed == result.run.fault.tick  # the same controller step
-    record("fault", "joint past its range of motion (the Eq. 4.17 step of V_theta3, 0.61 "
-           "rad, vs +-0.5 rad)", expected="safety monitor: safe stop, 0 V",
-           detection="0 ticks: the controller step that measured it past 0.55 rad",
+    record("fault", "joint past its range of motion (a 0.85 rad step of V_theta3 vs +-0.7 rad)",
+           expected="safety monitor: safe stop, 0 V",
+           detection="0 ticks: the controller step that measured it past 0.75 rad",
            data_lost="none (log ends with the 0 V sample)", state="FAULT, every DAC at 0 V")
 
 
 def test_inside_the_limits_the_monitor_checks_every_period_and_never_trips():
     names = Target(Scenario(), AFAP).joint_names
     amp = step_amplitudes(names)
-    amp[names.index("V_theta3")] = 0.45
+    assert amp[names.index("V_theta3")] == pytest.approx(0.61)  # the Eq. 4.17 default is inside
     target = target_with_monitor(Scenario(amplitude=tuple(amp)))
     result = target.run(duration_s=2.0)
     assert result.run.status == RunStatus.COMPLETED, result.run.fault
