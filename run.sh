@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The main job: sets up .venv, then runs the HIL rig (`brahma run`: the classical rig — target,
+# The main job: sets up .venv, then runs the HIL rig (`brahma run --degrade`: the classical rig — target,
 # controller node and dashboard as separate processes — for the reference scenario). It prints
 # the dashboard URL and writes runs/<timestamp>/ (MCAP logs, report.html).
 # With arguments it runs that brahma command instead, e.g.
@@ -7,5 +7,5 @@
 set -euo pipefail
 root=$(cd "$(dirname "$0")" && pwd)
 "$root/scripts/bootstrap.sh"
-if [ $# -eq 0 ]; then set -- run; fi
+if [ $# -eq 0 ]; then set -- run --degrade; fi
 exec "$root/.venv/bin/brahma" "$@"
