@@ -6,6 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from brahma.rt.memory import prefaulted_zeros
+
 
 @dataclass(frozen=True)
 class ExecSummary:
@@ -40,8 +42,8 @@ class TimingRecorder:
         if capacity < 1:
             raise ValueError(f"stats capacity must be >= 1, got {capacity}")
         self._capacity = capacity
-        self._exec = np.zeros(capacity, dtype=np.int64)
-        self._lat = np.zeros(capacity, dtype=np.int64)
+        self._exec = prefaulted_zeros(capacity, dtype=np.int64)
+        self._lat = prefaulted_zeros(capacity, dtype=np.int64)
         self.count = 0
         self.latency_count = 0
         self.exec_min_ns = 0

@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from brahma.rt.memory import prefaulted_zeros
+
 
 @dataclass(frozen=True)
 class TapRead:
@@ -48,9 +50,9 @@ class Tap:
         self.capacity = capacity
         slots = capacity + 1  # one spare slot: the one the writer may be filling during a read
         self._slots = slots
-        self._ticks = np.zeros(slots, dtype=np.int64)
-        self._times = np.zeros(slots, dtype=np.float64)
-        self._values = np.zeros((slots, *self.shape), dtype=np.float64)
+        self._ticks = prefaulted_zeros(slots, dtype=np.int64)
+        self._times = prefaulted_zeros(slots, dtype=np.float64)
+        self._values = prefaulted_zeros((slots, *self.shape), dtype=np.float64)
         self._writes = 0  # calls to write, kept or not
         self._count = 0  # kept samples published
 

@@ -18,6 +18,8 @@ from typing import Any
 
 import numpy as np
 
+from brahma.rt.memory import prefaulted_zeros
+
 
 class TaskTrace:
     """Bounded trace of task steps; `record` is the hot path (no allocation)."""
@@ -31,9 +33,9 @@ class TaskTrace:
         self.process_name = process_name
         self.origin_ns = 0
         n = len(self.task_names)
-        self._tick = np.zeros((n, capacity), dtype=np.int64)
-        self._start = np.zeros((n, capacity), dtype=np.int64)
-        self._end = np.zeros((n, capacity), dtype=np.int64)
+        self._tick = prefaulted_zeros((n, capacity), dtype=np.int64)
+        self._start = prefaulted_zeros((n, capacity), dtype=np.int64)
+        self._end = prefaulted_zeros((n, capacity), dtype=np.int64)
         self._deadline = np.full((n, capacity), -1, dtype=np.int64)  # >= 0: deadline missed
         self._count = [0] * n
         self._marks: list[tuple[int, str, int, dict[str, Any]]] = []
