@@ -84,7 +84,7 @@ def test_kill_device_node_stale_stream_safe_state(tmp_path):
     # controller) for tens of ms, which must not end the run before the kill
     launcher = launch("hybrid", tmp_path, 20.0, degrade=True, stale_after=200)
     try:
-        k0 = running_tick(launcher, 600)
+        k0 = running_tick(launcher, 1500)  # 1 s after the step at 0.5 s: the device has moved
         kill_process(launcher.nodes["device_IV_theta5"], signal.SIGKILL)
         outcome = launcher.supervise(deadline_s=60)
     finally:

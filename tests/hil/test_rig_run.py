@@ -99,7 +99,10 @@ def test_classical_with_the_dashboard(tmp_path):
                 got["page"] = r.read().decode()
 
     out = tmp_path / "run"
-    code, text = brahma_run("classical", out, on_line=on_line)
+    # as fast as possible, each controller tick waiting for its command: the tracking below
+    # is then the loop's, not the machine load's (in real time on a loaded 2-core machine,
+    # late commands and the watchdog's 0 V holds can make the loop diverge: see docs/rig.md)
+    code, text = brahma_run("classical", out, "--afap", on_line=on_line)
     a, report = check_run("classical", out, code, text)
     assert "<html" in got["page"].lower()
     # the link, both directions, and the round trip are in the report
