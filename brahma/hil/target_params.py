@@ -42,7 +42,10 @@ from brahma.rt.params import ParamServer, ParamSpec, validate
 def param_specs(m: int) -> dict[str, ParamSpec]:
     """The parameter specs of an m-joint target."""
     return {
-        "K": ParamSpec("float", shape=(m, 3 * m), unit="V/rad, V*s/rad, V/(rad*s)",
+        # |K| <= 1e6: 10 V per 10 urad of error, far past one encoder count (165 urad at the
+        # joint); the thesis's designs need < 1e4 (nominal set: 733)
+        "K": ParamSpec("float", shape=(m, 3 * m), range=(-1e6, 1e6),
+                       unit="V/rad, V*s/rad, V/(rad*s)",
                        doc="servo gain, u = K [x; z] (Eq. 4.7)"),
         "reference.kind": ParamSpec("enum", choices=REFERENCE_KINDS, doc="reference signal"),
         "reference.amplitude": ParamSpec("float", shape=(m,), range=(-math.pi, math.pi),

@@ -133,6 +133,8 @@ def validate(name: str, spec: ParamSpec, value: Any) -> Value:
     elif spec.kind == "int":
         if dk not in "iu":
             raise fail(f"got dtype {arr.dtype}")
+        if dk == "u" and arr.size and int(arr.max()) > np.iinfo(np.int64).max:
+            raise fail(f"value {int(arr.max())} does not fit in int64")
         arr = arr.astype(np.int64)
     else:
         if dk not in "iuf":

@@ -18,6 +18,7 @@ from brahma.hil.link import Link
 from brahma.hil.schema import External, MessageError, NodeState, Reason
 from brahma.hil.target_params import param_specs
 from brahma.host.client import RejectedError
+from brahma.rt.params import ParameterError, validate
 
 BAD_WRITES = [  # (name, value, status, words in the reason)
     ("reference.omega", [1.0, 2.0], ReplyStatus.BAD_VALUE, "got shape (2,)"),
@@ -115,8 +116,8 @@ def test_crafted_non_finite_writes_reach_the_server_and_are_refused(ext_target, 
     assert ext_client.get("reference.omega") == 5.0
 
 
-@pytest.mark.xfail(strict=True, reason="reported: the target's gain K has no range "
-                   "(target_params.param_specs), so a 1e300 gain is accepted and applied; "
-                   "the ±10 V clamp then holds (the servo bang-bangs)")
 def test_a_physically_impossible_gain_is_refused():
-    assert param_specs(4)["K"].range is not None
+    spec = param_specs(4)["K"]
+    assert spec.range is not None
+    with pytest.raises(ParameterError, match="range"):
+        validate("K", spec, np.full((4, 12), 1e300))

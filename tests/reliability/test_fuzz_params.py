@@ -140,9 +140,6 @@ def test_request_all_is_all_or_nothing(batch):
     assert all(math.isfinite(server.get(n)) for n in batch)
 
 
-@pytest.mark.xfail(strict=True, reason="reported: an int parameter stores integers outside "
-                   "int64 wrapped (np.uint64(2**64-1) -> -1, 2**63 -> -2**63) instead of "
-                   "refusing them (brahma.rt.params.validate: astype without a range check)")
 @pytest.mark.parametrize("value", [np.uint64(2**64 - 1), 2**63])
 def test_int_values_outside_int64_are_refused_not_wrapped(value):
     server = ParamServer()
