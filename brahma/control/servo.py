@@ -171,8 +171,11 @@ class ServoController:
         return np.add(v, tmp, out=v)
 
     def _saturate(self, v: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """Clamp to ±u_max; a NaN command (an overflowing K1 x + K2 z) becomes 0 V, the safe
+        state, instead of passing the clamp."""
         np.minimum(v, self.u_max, out=out)
-        return np.maximum(out, -self.u_max, out=out)
+        np.maximum(out, -self.u_max, out=out)
+        return np.nan_to_num(out, copy=False, nan=0.0)
 
     def output(self, x: np.ndarray, z: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """u = sat(K1 x + K2 z) (Eq. 4.6)."""

@@ -263,10 +263,6 @@ def test_the_dac_pins_stay_within_10_volts_whatever_is_written(volts):
     assert np.all((pins >= -10.0) & (pins <= 10.0))
 
 
-@pytest.mark.xfail(strict=True, reason="known gap, reported: with gains large enough that "
-                   "K1 x + K2 z overflows to inf - inf, ServoController's saturation passes "
-                   "NaN through and ServoNode returns code INT64_MIN; the DAC then rejects the "
-                   "write (0 V, fault), so the pins stay safe, but the servo's own clamp fails")
 def test_the_servo_clamp_holds_even_for_overflowing_gains():
     node = ServoNode(np.array([[1e308, 0.0, 1e308]]), np.array([[1.0, 0.0]]), ENCODER, 0.004)
     state = node.create_state()
@@ -276,6 +272,7 @@ def test_the_servo_clamp_holds_even_for_overflowing_gains():
         warnings.simplefilter("ignore", RuntimeWarning)
         codes = node.step(state, np.array([50000]), np.array([1.0]))
     assert np.all(np.abs(state.u) <= 10.0) and 0 <= codes[0] <= 4095
+    assert state.u[0] == 0.0 and codes[0] == 2048  # NaN (inf - inf) is the safe state, 0 V
 
 
 def test_the_monitor_reads_the_in_process_and_the_remote_controller():
