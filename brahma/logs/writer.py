@@ -32,14 +32,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from mcap.writer import CompressionType, Writer
 
 from brahma import __version__
 from brahma.logs import schema
 from brahma.logs.errors import LogError
+from brahma.logs.mcap_stream import McapStreamWriter
 
-_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
-                "none": CompressionType.NONE}
+_COMPRESSION = {"zstd": "zstd", "lz4": "lz4", "none": ""}
 _SAMPLE, _JSON, _REGISTER, _CLOSE = range(4)
 
 
@@ -129,8 +128,8 @@ class RunLogWriter:
             self._sink = _AppendSink(self.path)
         except OSError as exc:
             raise LogError(f"cannot create run log {self.path}: {exc}") from None
-        self._mcap = Writer(self._sink, chunk_size=4 * 1024 * 1024,
-                            compression=_COMPRESSION[compression])
+        self._mcap = McapStreamWriter(self._sink, chunk_size=4 * 1024 * 1024,
+                                      compression=_COMPRESSION[compression])
         self._mcap.start(profile="", library=f"brahma {__version__}")
         self._mcap.add_metadata(schema.RUN_METADATA, run_meta)
         self._params_channel = self._json_channel(schema.PARAMS_TOPIC, schema.PARAMS_SCHEMA,
@@ -267,6 +266,7 @@ class RunLogWriter:
                     next_flush = now + self.flush_interval_s
         except BaseException as exc:  # the caller sees it on its next call or at close
             self._error = exc
+            self._mcap.close_spool()
             try:
                 self._sink.close()
             except OSError:
