@@ -600,8 +600,9 @@ def summarize_codes(outcome: Outcome, specs: Sequence[ProcessSpec]) -> list[str]
 
 def node_command(argv: Sequence[str]) -> int:
     """`python -m brahma.hil.launcher COMMAND ARGS...`: run one `brahma` subcommand with only its
-    own module imported (the full CLI imports every command module, seconds of start-up per
-    node process); errors are printed as `brahma` prints them."""
+    own module imported and its own parser built (the full CLI builds every command's parser,
+    reading their constants from several module sources); errors are printed as `brahma`
+    prints them."""
     import argparse
     import importlib
 

@@ -2,4 +2,10 @@
 
 `register` adds a parser and sets `func=handler`; `handler(args) -> int` returns the exit code.
 The CLI discovers the modules here, so adding a command never edits a shared file.
+
+Every `brahma` call imports all of these modules and runs every `register`, so they stay cheap:
+the libraries a command needs (NumPy, SciPy, Pinocchio, Zenoh, Starlette, ...) are imported in
+its handler, and a constant of a heavy module that a parser shows (choices, a default) is read
+with `brahma.host.source_constants.constant` instead of importing that module
+(tests/host/test_cli_imports.py checks it; bench/bench_cli.py times the start-up).
 """

@@ -6,15 +6,13 @@ import argparse
 import re
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
-
-from brahma.control.augmented import augment_model, closed_loop
-from brahma.control.eigenstructure import assign_eigenstructure, match_eigenvalues
-from brahma.control.eigsets import THESIS_EIGENVALUE_SETS, parse_eigenvalues, parse_weights
-from brahma.control.linear_model import load_linear_model
-from brahma.control.lqr import design_lqr
 from brahma.errors import UsageError
+from brahma.host.source_constants import constant
+
+if TYPE_CHECKING:
+    import numpy as np
 
 _DESCRIPTION = """\
 Design the gain K of the servo u = K1 x + K2 z = K [x; z] (Eq. 4.5-4.7) for the plant in a
@@ -36,13 +34,13 @@ VALUE[xCOUNT] syntax, e.g. --q=100x24,1e4x12), K = -K_lqr.
 
 Writes --out (.npz): A_aug, B_aug, Br_aug, E, K, eigs_requested (empty for lqr),
 eigs_achieved (eig(A_aug + B_aug K), in the order of eigs_requested for eig), method.
-An impossible request exits with code 2 and names the problem.""".format(
-    sets=", ".join(THESIS_EIGENVALUE_SETS))
+An impossible request exits with code 2 and names the problem."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("design", help="design a servo gain K (eigenstructure or LQR)",
-                       description=_DESCRIPTION,
+                       description=_DESCRIPTION.format(sets=", ".join(constant(
+                           "brahma.control.eigsets", "THESIS_EIGENVALUE_SETS"))),
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     # argparse takes "-40x12,..." for an option; let any "-<digit>" word be a value (this
     # parser has no options that look like negative numbers)
@@ -59,6 +57,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _weights(text: str, name: str) -> np.ndarray:
+    from brahma.control.eigsets import parse_weights
+
     try:
         w = parse_weights(text)
     except ValueError as exc:
@@ -67,6 +67,14 @@ def _weights(text: str, name: str) -> np.ndarray:
 
 
 def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from brahma.control.augmented import augment_model, closed_loop
+    from brahma.control.eigenstructure import assign_eigenstructure, match_eigenvalues
+    from brahma.control.eigsets import parse_eigenvalues
+    from brahma.control.linear_model import load_linear_model
+    from brahma.control.lqr import design_lqr
+
     if args.method == "eig" and not args.eigs:
         raise UsageError("--method eig needs --eigs (e.g. --eigs=-40x12,-50x12,-60x12)")
     if args.method == "lqr" and args.eigs:

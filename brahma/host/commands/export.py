@@ -3,18 +3,19 @@
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 from pathlib import Path
 
 from brahma.errors import ConfigError, UsageError
-from brahma.model.mjcf import hand_mjcf
-from brahma.model.params import FINGERS, load_hand
-from brahma.model.urdf import hand_urdf, select_fingers
+from brahma.host.source_constants import constant
 
-_FORMATS = {"urdf": hand_urdf, "mjcf": hand_mjcf}
+# format -> (module, function(hand, fingers) -> text); imported when the command runs
+_FORMATS = {"urdf": ("brahma.model.urdf", "hand_urdf"), "mjcf": ("brahma.model.mjcf", "hand_mjcf")}
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    fingers = constant("brahma.model.params", "FINGERS")
     p = sub.add_parser("export", help="write the hand as URDF or MJCF",
                        description="Write the hand model (thesis §2.3 frames, SI units) as URDF "
                        "(ROS, Pinocchio) or MJCF (MuJoCo).")
@@ -23,12 +24,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--params", type=Path, default=None,
                    help="hand parameter file (TOML; default: the bundled BRAHMA hand)")
     p.add_argument("--fingers", default=None,
-                   help=f"comma-separated subset of {','.join(FINGERS)} (default: all); "
+                   help=f"comma-separated subset of {','.join(fingers)} (default: all); "
                    "written in the order I..V")
     p.set_defaults(func=run)
 
 
 def _fingers(text: str | None) -> tuple[str, ...] | None:
+    from brahma.model.urdf import select_fingers
+
     if text is None:
         return None
     try:
@@ -38,9 +41,12 @@ def _fingers(text: str | None) -> tuple[str, ...] | None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from brahma.model.params import FINGERS, load_hand
+
     fingers = _fingers(args.fingers)
     hand = load_hand(args.params)
-    text = _FORMATS[args.format](hand, fingers)
+    module, function = _FORMATS[args.format]
+    text = getattr(importlib.import_module(module), function)(hand, fingers)
     if args.out == "-":
         sys.stdout.write(text)
         return 0

@@ -10,30 +10,38 @@ import re
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
-
-import numpy as np
+from typing import TYPE_CHECKING, Any
 
 from brahma.errors import UsageError
-from brahma.hil.external import DEFAULT_PORT
-from brahma.hil.external_protocol import Ack, ParamInfo, RunReport
-from brahma.host.client import TOKEN_ENV, ExternalModeClient, ExternalModeError
+from brahma.host.source_constants import constant
+
+if TYPE_CHECKING:
+    from brahma.hil.external_protocol import Ack, ParamInfo, RunReport
+    from brahma.host.client import ExternalModeClient
 
 CONNECT_ENV = "BRAHMA_CONNECT"
-DEFAULT_CONNECT = f"tcp/127.0.0.1:{DEFAULT_PORT}"
+
+
+def default_connect() -> str:
+    """The target endpoint --connect defaults to (the External Mode port on loopback)."""
+    return f"tcp/127.0.0.1:{constant('brahma.hil.external', 'DEFAULT_PORT')}"
 
 
 def add_connection_options(p: argparse.ArgumentParser) -> None:
     """--connect, --token, --rig, --timeout (shared with `brahma dashboard`)."""
-    p.add_argument("--connect", default=os.environ.get(CONNECT_ENV, DEFAULT_CONNECT),
-                   help=f"target endpoint (default: env {CONNECT_ENV} or {DEFAULT_CONNECT})")
+    default = default_connect()
+    p.add_argument("--connect", default=os.environ.get(CONNECT_ENV, default),
+                   help=f"target endpoint (default: env {CONNECT_ENV} or {default})")
     p.add_argument("--token", default=None,
-                   help=f"token for writes and commands (default: env {TOKEN_ENV})")
+                   help="token for writes and commands (default: env "
+                        f"{constant('brahma.host.client', 'TOKEN_ENV')})")
     p.add_argument("--rig", default="default", help="rig name of the link (default: default)")
     p.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for answers")
 
 
 def connect(args: argparse.Namespace) -> ExternalModeClient:
+    from brahma.host.client import ExternalModeClient, ExternalModeError
+
     try:
         return ExternalModeClient.connect(args.connect, args.token, rig=args.rig,
                                           timeout_s=args.timeout)
@@ -82,6 +90,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _run(args: argparse.Namespace,
          fn: Callable[[ExternalModeClient, argparse.Namespace], int]) -> int:
+    from brahma.host.client import ExternalModeError
+
     client = connect(args)
     try:
         return fn(client, args)
@@ -100,10 +110,14 @@ def parse_value(text: str) -> Any:
 
 
 def to_json(value: Any) -> Any:
+    import numpy as np
+
     return value.tolist() if isinstance(value, np.ndarray) else value
 
 
 def summary(info: ParamInfo) -> str:
+    import numpy as np
+
     v = info.python_value()
     if isinstance(v, np.ndarray):
         if v.size <= 6:
@@ -166,6 +180,8 @@ def _command(name: str) -> Callable[[ExternalModeClient, argparse.Namespace], in
 
 
 def _stream(c: ExternalModeClient, args: argparse.Namespace) -> int:
+    import numpy as np
+
     if not args.seconds > 0 or not args.rate > 0:
         raise UsageError("--seconds and --rate must be > 0")
     end = time.monotonic() + args.seconds

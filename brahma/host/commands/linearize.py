@@ -4,14 +4,13 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
-
-from brahma.control.linear_model import save_linear_model
-from brahma.control.linearize import linearize, rank_report
 from brahma.errors import ConfigError, UsageError
-from brahma.model.params import load_hand
-from brahma.model.plant import ARMATURES, COUPLINGS, build_plant
+from brahma.host.source_constants import constant
+
+if TYPE_CHECKING:
+    import numpy as np
 
 _DESCRIPTION = """\
 Linearize the nonlinear plant (Pinocchio rigid-body model + DC-motor drives) at rest at the joint
@@ -23,15 +22,17 @@ Outputs are the joint angles then the joint rates; E selects the joint angles.""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    couplings = constant("brahma.model.plant", "COUPLINGS")
+    armatures = constant("brahma.model.plant", "ARMATURES")
     p = sub.add_parser("linearize", help="linear plant model (A, B, C, D) to a .npz",
                        description=_DESCRIPTION,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--fingers", default="III,IV,V",
                    help="comma list of fingers I..V, or 'all' (default: III,IV,V as in §4)")
     p.add_argument("--out", required=True, type=Path, help="output .npz")
-    p.add_argument("--coupling", default="rigid", help=f"{' | '.join(COUPLINGS)} (default rigid)")
+    p.add_argument("--coupling", default="rigid", help=f"{' | '.join(couplings)} (default rigid)")
     p.add_argument("--armature", default="reduced",
-                   help=f"{' | '.join(ARMATURES)} (default reduced)")
+                   help=f"{' | '.join(armatures)} (default reduced)")
     p.add_argument("--posture", default=None,
                    help="gravity posture of the hand parameter file (default: its default)")
     p.add_argument("--q0", default="0",
@@ -41,6 +42,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _q0(text: str) -> np.ndarray:
+    import numpy as np
+
     try:
         return np.array([float(v) for v in text.split(",")])
     except ValueError:
@@ -49,6 +52,13 @@ def _q0(text: str) -> np.ndarray:
 
 
 def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from brahma.control.linear_model import save_linear_model
+    from brahma.control.linearize import linearize, rank_report
+    from brahma.model.params import load_hand
+    from brahma.model.plant import build_plant
+
     q0 = _q0(args.q0)
     try:
         hand = load_hand(args.params)

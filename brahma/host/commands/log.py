@@ -7,7 +7,6 @@ import argparse
 from pathlib import Path
 
 from brahma.errors import UsageError
-from brahma.logs import export_csv, read_log
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -30,6 +29,8 @@ def _existing(path: Path) -> Path:
 
 
 def run_info(args: argparse.Namespace) -> int:
+    from brahma.logs import read_log
+
     log = read_log(_existing(args.log))
     state = "complete" if log.complete else \
         f"cut short (no footer; read {log.read_bytes} of {log.size_bytes} bytes)"
@@ -54,6 +55,8 @@ def run_info(args: argparse.Namespace) -> int:
 
 
 def run_export(args: argparse.Namespace) -> int:
+    from brahma.logs import export_csv
+
     paths = export_csv(_existing(args.log), args.out)
     print(f"wrote {len(paths)} files to {args.out}")
     return 0

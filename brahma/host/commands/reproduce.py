@@ -11,7 +11,6 @@ from pathlib import Path
 
 from brahma import experiments
 from brahma.errors import UsageError
-from brahma.experiments.output import ExperimentOutput
 
 _NOT_CHAPTERS = {"output"}
 
@@ -35,6 +34,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from brahma.experiments.output import ExperimentOutput
+
     names = chapters()
     selected = names if args.chapter == "all" else [args.chapter]
     for name in selected:

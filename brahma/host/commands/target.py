@@ -9,17 +9,13 @@ import signal
 import sys
 import threading
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from brahma.errors import ConfigError, UsageError
-from brahma.hil.scenario import INTEGRATORS, REFERENCE_KINDS, Scenario
-from brahma.hil.target import Target, TargetOptions
-from brahma.hil.target_external import TargetControl, check_endpoint, run_external
-from brahma.hil.target_params import load_params_file, param_specs
-from brahma.host.client import TOKEN_ENV
-from brahma.model.params import load_hand
-from brahma.model.plant import ARMATURES, COUPLINGS, resolve_fingers
-from brahma.rt import OverrunPolicy, RtSettings
+from brahma.host.source_constants import constant
+
+if TYPE_CHECKING:
+    from brahma.hil.target import Target
 
 _DESCRIPTION = """\
 Run the target: the simulated fingers with their drives (plant, every 1 ms) and the servo
@@ -81,6 +77,10 @@ def _priority(text: str) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    couplings = constant("brahma.model.plant", "COUPLINGS")
+    armatures = constant("brahma.model.plant", "ARMATURES")
+    references = constant("brahma.hil.scenario", "REFERENCE_KINDS")
+    integrators = constant("brahma.hil.scenario", "INTEGRATORS")
     p = sub.add_parser("target", help="run plant and controller in real time (HIL target)",
                        description=_DESCRIPTION,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -94,11 +94,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="steps per task kept in the trace, the last ones (default 10000)")
     p.add_argument("--fingers", default="III,IV,V",
                    help="comma list of fingers I..V, or 'all' (default III,IV,V as in §4)")
-    p.add_argument("--coupling", choices=COUPLINGS, default="flexible",
+    p.add_argument("--coupling", choices=couplings, default="flexible",
                    help="plant coupling (default flexible; the design is always rigid)")
-    p.add_argument("--armature", choices=ARMATURES, default="reduced",
+    p.add_argument("--armature", choices=armatures, default="reduced",
                    help="plant armature model (default reduced)")
-    p.add_argument("--reference", choices=REFERENCE_KINDS, default="step",
+    p.add_argument("--reference", choices=references, default="step",
                    help="step (Eq. 4.17), pulse, half-wave sine or zero (default step)")
     p.add_argument("--eigs", default="nominal",
                    help="closed-loop eigenvalues of the design: nominal, set1, set2, set3 or "
@@ -117,7 +117,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="parameter values and timed changes (TOML or JSON)")
     p.add_argument("--hand", type=Path, default=None, metavar="HAND.toml",
                    help="hand parameter file (default: the built-in BRAHMA hand)")
-    p.add_argument("--integrator", choices=INTEGRATORS, default="imex_midpoint",
+    p.add_argument("--integrator", choices=integrators, default="imex_midpoint",
                    help="fixed-step method of the plant (default imex_midpoint, the "
                         "integrator study's real-time choice)")
     p.add_argument("--substeps", type=_substeps, default=None, metavar="N|auto",
@@ -129,7 +129,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--ext", default=None, metavar="tcp/127.0.0.1:PORT",
                    help="serve External Mode at this endpoint (loopback unless --allow-remote)")
     p.add_argument("--token", default=None,
-                   help=f"token for External Mode writes and commands (default: env {TOKEN_ENV}; "
+                   help="token for External Mode writes and commands (default: env "
+                        f"{constant('brahma.host.client', 'TOKEN_ENV')}; "
                         "neither: a generated one, printed)")
     p.add_argument("--allow-remote", action="store_true",
                    help="let --ext listen on a non-loopback address (the token crosses in clear)")
@@ -137,6 +138,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _check(args: argparse.Namespace) -> None:
+    from brahma.hil.target_external import check_endpoint
+    from brahma.model.plant import resolve_fingers
+
     if args.afap and args.duration is None:
         raise UsageError("--afap needs --duration (as fast as possible never waits, so it "
                          "would not stop by itself)")
@@ -161,6 +165,13 @@ def _check(args: argparse.Namespace) -> None:
 
 def build_target(args: argparse.Namespace, task_wrapper: Any = None) -> Target:
     """The Target of the parsed options (`task_wrapper`: see `Target`)."""
+    from brahma.hil.scenario import Scenario
+    from brahma.hil.target import Target, TargetOptions
+    from brahma.hil.target_params import load_params_file, param_specs
+    from brahma.model.params import load_hand
+    from brahma.model.plant import resolve_fingers
+    from brahma.rt import OverrunPolicy, RtSettings
+
     hand = load_hand(args.hand)
     scenario = Scenario(fingers=args.fingers, coupling=args.coupling, armature=args.armature,
                         eigenvalues=args.eigs, reference=args.reference,
@@ -179,6 +190,9 @@ def build_target(args: argparse.Namespace, task_wrapper: Any = None) -> Target:
 
 
 def run(args: argparse.Namespace) -> int:
+    from brahma.hil.target_external import TargetControl, run_external
+    from brahma.host.client import TOKEN_ENV
+
     _check(args)
     stop = threading.Event()
     holder: dict[str, Any] = {}
