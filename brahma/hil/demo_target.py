@@ -335,7 +335,7 @@ class DemoTargetProcess(ReadyProcess):
         self.endpoint = f"tcp/127.0.0.1:{port or free_local_port()}"
         self.token = token
         super().__init__([sys.executable, "-m", "brahma.hil.demo_target", "--listen",
-                          self.endpoint, "--token", token, "--idle-timeout-s",
+                          self.endpoint, f"--token={token}", "--idle-timeout-s",
                           str(idle_timeout_s), *args], ready_timeout_s)
 
 

@@ -220,7 +220,7 @@ def plan_rig(rig: Rig, run_dir: Path, options: LaunchOptions) -> RigPlan:
     target_ep = endpoints[tname]
     o = options
     procs: list[ProcessSpec] = []
-    targs = [*py, "brahma.hil.rig_target", "--rig", rig_arg, "--token", o.token,
+    targs = [*py, "brahma.hil.rig_target", "--rig", rig_arg, f"--token={o.token}",
              "--listen", target_ep, "--log", str(run_dir / "target.mcap"),
              "--status-every", f"{o.status_every_s:g}", "--ready-timeout-s",
              f"{o.ready_timeout_s:g}", "--sync-wait-s", f"{o.sync_wait_s:g}",
@@ -265,8 +265,8 @@ def plan_rig(rig: Rig, run_dir: Path, options: LaunchOptions) -> RigPlan:
                                  (*dargs, *o.extra.get(name, ())), channel, joint))
     if not o.headless:
         for host in rig.nodes_of("host"):
-            hargs = [*cli, "dashboard", "--connect", target_ep, "--rig", rig.name, "--token",
-                     o.token, "--port", str(port_of(endpoints[host.name]))]
+            hargs = [*cli, "dashboard", "--connect", target_ep, "--rig", rig.name,
+                     f"--token={o.token}", "--port", str(port_of(endpoints[host.name]))]
             procs.append(ProcessSpec(host.name, host.name, "host", None,
                                      endpoints[host.name], (*hargs,
                                                             *o.extra.get(host.name, ()))))

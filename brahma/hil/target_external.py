@@ -285,4 +285,4 @@ class TargetProcess(ReadyProcess):
         self.endpoint = f"tcp/127.0.0.1:{port or free_local_port()}"
         self.token = token
         super().__init__([sys.executable, "-m", "brahma.host.cli", "target", "--ext",
-                          self.endpoint, "--token", token, *args], ready_timeout_s)
+                          self.endpoint, f"--token={token}", *args], ready_timeout_s)

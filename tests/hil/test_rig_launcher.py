@@ -40,8 +40,22 @@ def test_plan_of_each_bundled_rig(tmp_path):
             if p.role in ("controller", "device", "host"):
                 assert target in argv, (name, p.name)  # everyone reaches the target
             if p.role == "target":
-                assert "--wait-start" in argv and "--token tok" in argv
+                assert "--wait-start" in argv and "--token=tok" in argv
         assert plan.dashboard_url.startswith("http://127.0.0.1:")
+
+
+def test_a_token_that_starts_with_a_dash_reaches_the_nodes(tmp_path):
+    """token_urlsafe tokens can start with "-": `--token -x` would read it as an option."""
+    from brahma.hil.rig_target import _parser
+    from brahma.host.cli import build_parser
+
+    plan = plan_rig(load_rig("classical"), tmp_path, LaunchOptions(token="-Ab_9", headless=False))
+    target = next(p for p in plan.processes if p.role == "target")
+    i = target.argv.index("brahma.hil.rig_target")
+    assert _parser().parse_args(target.argv[i + 1:]).token == "-Ab_9"
+    host = next(p for p in plan.processes if p.role == "host")
+    args = build_parser().parse_args(host.argv[host.argv.index("dashboard"):])
+    assert args.token == "-Ab_9"
 
 
 def test_device_wiring(tmp_path):
