@@ -49,7 +49,6 @@ from brahma.hil.remote_io import (
     reference_of,
 )
 from brahma.hil.schema import (
-    BROADCAST,
     AckStatus,
     Command,
     CommandCode,
@@ -62,6 +61,7 @@ from brahma.hil.schema import (
     SensorsIn,
     Severity,
     Status,
+    commands_for,
 )
 from brahma.hil.servo_node import ServoNode, ServoNodeState
 from brahma.io.device_board import COMMAND_TOPIC
@@ -240,12 +240,9 @@ class ControllerNode:
 
     def _handle_commands(self) -> bool:
         """Apply pending commands; False when the node must stop."""
-        while (m := self._commands.poll()) is not None:
-            if m.body.target_node not in (self.link.node_id, BROADCAST):
-                continue
+        for cmd in commands_for(self._commands, self.link.node_id):
             self.counts["commands_received"] += 1
             self._last_activity = now_ns()
-            cmd = m.body.command
             if cmd == CommandCode.STOP:
                 self.exit_reason = "STOP command"
                 return False

@@ -41,7 +41,6 @@ from brahma.errors import ConfigError
 from brahma.hil import device_model as dm
 from brahma.hil.link import Link
 from brahma.hil.schema import (
-    BROADCAST,
     Command,
     CommandCode,
     DacOut,
@@ -51,6 +50,7 @@ from brahma.hil.schema import (
     SensorsIn,
     Severity,
     Status,
+    commands_for,
 )
 from brahma.io.counter import to_signed
 from brahma.io.dac import DacBoard
@@ -179,12 +179,9 @@ class DeviceNode:
 
     def _handle_commands(self) -> bool:
         """Apply pending commands; False when the node must stop."""
-        while (m := self._commands.poll()) is not None:
-            if m.body.target_node not in (self.link.node_id, BROADCAST):
-                continue
+        for cmd in commands_for(self._commands, self.link.node_id):
             self.counts["commands"] += 1
             self._last_activity = now_ns()
-            cmd = m.body.command
             if cmd == CommandCode.STOP:
                 return False
             if cmd == CommandCode.ESTOP:

@@ -33,10 +33,10 @@ import math
 import operator
 import struct
 import zlib
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Protocol
 
 import numpy as np
 
@@ -358,6 +358,18 @@ class Command:
     @classmethod
     def unpack(cls, r: _Reader) -> Command:
         return cls(*r.fmt("BH", "command, target node"))
+
+
+class _Polled(Protocol):
+    def poll(self) -> Any: ...
+
+
+def commands_for(inbox: _Polled, node_id: int) -> Iterator[CommandCode]:
+    """The commands waiting in `inbox` (an Inbox of Command) that address `node_id` or every
+    node, oldest first; the others are consumed and skipped."""
+    while (m := inbox.poll()) is not None:
+        if m.body.target_node in (node_id, BROADCAST):
+            yield m.body.command
 
 
 def _param_value(value: Any) -> np.ndarray | str:
