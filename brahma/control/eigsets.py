@@ -12,16 +12,10 @@ the 36 of the augmented system; the project uses 12 of each (spec §4).
 from __future__ import annotations
 
 import re
-from types import MappingProxyType
 
 import numpy as np
 
-THESIS_EIGENVALUE_SETS = MappingProxyType({
-    "nominal": "-40x12,-50x12,-60x12",  # Eq. 4.16
-    "set1": "-20x12,-30x12,-40x12",
-    "set2": "-40x12,-50x12,-60x12",
-    "set3": "-60x12,-70x12,-80x12",
-})
+from brahma.control.choices import THESIS_EIGENVALUE_SETS
 
 _ENTRY = re.compile(r"^(?P<value>.+?)(?:x(?P<count>\d+))?$")
 

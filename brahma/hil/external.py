@@ -38,6 +38,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from brahma.errors import BrahmaError, ConfigError
+from brahma.hil.external_defaults import DEFAULT_PORT
 from brahma.hil.external_protocol import (
     VALUE_REASONS,
     Ack,
@@ -74,7 +75,6 @@ from brahma.rt.taps import TapSet
 log = logging.getLogger("brahma.hil.external")
 
 REQUEST_TOPIC = "ext/request"
-DEFAULT_PORT = 7450
 SERVER_NODE = 0
 
 

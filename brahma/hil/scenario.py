@@ -19,14 +19,12 @@ import numpy as np
 
 from brahma.control import references
 from brahma.errors import ConfigError
-from brahma.sim.integrators import METHODS
+from brahma.hil.scenario_choices import INTEGRATORS, REFERENCE_KINDS
 
 # Eq. 4.17, rad, one per joint in the order III theta3..theta6, IV theta3..theta6, V theta3..theta6
 # (read from a mangled print; 0.31 and 0.61 are the uncertain entries, spec §4).
 EQ_4_17_STEPS = (0.1, 0.2, 0.3, 0.4, 0.31, 0.5, 0.6, 0.7, 0.61, 0.8, 0.9, 1.0)
 EQ_4_17_FINGERS = ("III", "IV", "V")
-REFERENCE_KINDS = ("step", "pulse", "sine", "zero")
-INTEGRATORS = METHODS  # the fixed-step methods of brahma.sim.integrators
 
 
 def step_amplitudes(joint_names: Sequence[str]) -> np.ndarray:

@@ -57,8 +57,7 @@ from brahma.hil.external_protocol import (
 )
 from brahma.hil.link import Link
 from brahma.hil.schema import BROADCAST, CommandCode, External, Message, MessageError
-
-TOKEN_ENV = "BRAHMA_TOKEN"
+from brahma.host.client_defaults import TOKEN_ENV
 
 
 class ExternalModeError(BrahmaError):

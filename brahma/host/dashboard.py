@@ -30,7 +30,6 @@ import json
 import logging
 import threading
 from collections.abc import AsyncIterator, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 from urllib.parse import urlsplit
@@ -48,35 +47,11 @@ from brahma.errors import BrahmaError, ConfigError
 from brahma.hil.external import check_loopback
 from brahma.hil.external_protocol import ParamInfo, RunReport, SignalFrame
 from brahma.host.client import ExternalModeClient, SignalStream
+from brahma.host.scopes import DEFAULT_SCOPES, Scope
 
 log = logging.getLogger("brahma.host.dashboard")
 STATIC = Path(__file__).with_name("static")
 FULL_VALUE_MAX = 64  # arrays up to this size are sent whole; larger ones as norm + shape
-
-
-@dataclass(frozen=True)
-class Scope:
-    """One plot: a title, the signals drawn on it, the unit of its axis."""
-
-    title: str
-    signals: tuple[str, ...]
-    unit: str = ""
-
-    @classmethod
-    def parse(cls, text: str) -> Scope:
-        """"TITLE:SIG1,SIG2[:UNIT]" (the `--scope` option)."""
-        parts = text.split(":")
-        if len(parts) not in (2, 3) or not parts[0] or not parts[1]:
-            raise ConfigError(f"scope {text!r}: expected TITLE:SIGNAL[,SIGNAL...][:UNIT]")
-        return cls(parts[0], tuple(s for s in parts[1].split(",") if s),
-                   parts[2] if len(parts) == 3 else "")
-
-
-# the signal names of the demo target and of `brahma target`; those a target lacks are left out
-DEFAULT_SCOPES = (Scope("reference and response", ("reference", "position", "joint_angle"),
-                        "rad"),
-                  Scope("error", ("error",), "rad"), Scope("voltage", ("voltage",), "V"),
-                  Scope("torque", ("torque", "motor_torque"), "N m"))
 
 
 def _finite_list(a: np.ndarray) -> list:

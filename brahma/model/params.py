@@ -11,9 +11,9 @@ import numpy as np
 
 from brahma.errors import ConfigError
 from brahma.files import read_toml
+from brahma.model.choices import FINGERS
 
 DEFAULT_PARAMS = Path(__file__).parent / "data" / "brahma_hand.toml"
-FINGERS = ("I", "II", "III", "IV", "V")
 JOINTS = ("theta3", "theta4", "theta5", "theta6")
 LINKS = ("abduction", "proximal", "middle", "distal")  # moved by theta3..theta6 (Eq. 2.2-2.5)
 SCHEMA_VERSION = 1

@@ -30,13 +30,12 @@ import pinocchio as pin
 
 from brahma.errors import ConfigError
 from brahma.model import actuators as act
+from brahma.model.choices import ARMATURES, COUPLINGS
 from brahma.model.multibody import build_model
 from brahma.model.params import HandModel
 from brahma.model.sensors import encoder_counts
 from brahma.model.urdf import select_fingers
 
-COUPLINGS = ("rigid", "flexible")
-ARMATURES = ("full", "reduced")
 FINGER_SETS = {"all": None, "thesis": ("III", "IV", "V")}  # §4: fingers III, IV and V
 
 

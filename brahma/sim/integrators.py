@@ -39,9 +39,7 @@ import numpy as np
 import scipy.linalg
 
 from brahma.errors import ConfigError
-
-METHODS = ("euler", "semi_implicit_euler", "rk4", "zoh", "zoh_implicit", "imex_euler",
-           "imex_midpoint")
+from brahma.sim.choices import METHODS
 
 
 class FixedStep(ABC):

@@ -1,11 +1,14 @@
-"""The `brahma` command line builds its parser without the heavy libraries the commands use
-(they are imported when a command runs), and the constants its parsers read from module sources
-(`brahma.host.source_constants`) are the modules' own values."""
+"""The `brahma` command line builds its parser, and shows every command's --help, without the
+heavy libraries the commands use (they are imported when a command runs). The constants its
+parsers show live in small standard-library-only modules, which their heavy owners import (one
+definition, re-exported)."""
 
 from __future__ import annotations
 
+import ast
 import contextlib
 import importlib
+import inspect
 import io
 import json
 import pkgutil
@@ -15,30 +18,42 @@ from pathlib import Path
 
 import pytest
 
-from brahma.host import cli, commands, source_constants
-from brahma.host.source_constants import constant
+from brahma.host import cli, commands
 
 # top-level packages that cost 0.1-2 s of imports each; no parser needs them
 HEAVY = ("pinocchio", "zenoh", "matplotlib", "scipy", "control", "mujoco", "starlette",
          "uvicorn", "sympy", "numpy", "mcap")
 COMMANDS = ("controller", "dashboard", "design", "device", "export", "ext", "linearize", "log",
             "reproduce", "run", "target")
-# `brahma dashboard --help` lists brahma.host.dashboard's DEFAULT_SCOPES (objects, not literals),
-# so that help imports the dashboard module; parsing its options does not
-HELP_IMPORTS_HEAVY = {"dashboard"}
+# (heavy owner, constant a parser shows, the light module that defines it)
+LIGHT_CONSTANTS = (
+    ("brahma.model.plant", "COUPLINGS", "brahma.model.choices"),
+    ("brahma.model.plant", "ARMATURES", "brahma.model.choices"),
+    ("brahma.model.params", "FINGERS", "brahma.model.choices"),
+    ("brahma.sim.integrators", "METHODS", "brahma.sim.choices"),
+    ("brahma.hil.scenario", "REFERENCE_KINDS", "brahma.hil.scenario_choices"),
+    ("brahma.hil.scenario", "INTEGRATORS", "brahma.hil.scenario_choices"),
+    ("brahma.hil.external", "DEFAULT_PORT", "brahma.hil.external_defaults"),
+    ("brahma.host.client", "TOKEN_ENV", "brahma.host.client_defaults"),
+    ("brahma.control.eigsets", "THESIS_EIGENVALUE_SETS", "brahma.control.choices"),
+    ("brahma.host.dashboard", "Scope", "brahma.host.scopes"),
+    ("brahma.host.dashboard", "DEFAULT_SCOPES", "brahma.host.scopes"),
+)
 
-# in a fresh interpreter (argv: HEAVY as JSON, then brahma's arguments): build the parser (and
-# parse the arguments, e.g. a command's --help), then report the heavy modules and the
-# experiment chapters that got imported
+# in a fresh interpreter (argv: HEAVY as JSON, a module to import first or "", then brahma's
+# arguments): build the parser (and parse the arguments, e.g. a command's --help), then report
+# the heavy modules and the experiment chapters that got imported
 PROBE = """
-import contextlib, io, json, sys
+import contextlib, importlib, io, json, sys
+if sys.argv[2]:
+    importlib.import_module(sys.argv[2])
 import brahma.host.cli
 parser = brahma.host.cli.build_parser()
 out, code = io.StringIO(), None
-if sys.argv[2:]:
+if sys.argv[3:]:
     with contextlib.redirect_stdout(out):
         try:
-            parser.parse_args(sys.argv[2:])
+            parser.parse_args(sys.argv[3:])
         except SystemExit as e:
             code = e.code
 heavy = set(json.loads(sys.argv[1]))
@@ -48,8 +63,8 @@ print(json.dumps({"loaded": loaded, "code": code, "help": out.getvalue()}))
 """
 
 
-def probe(*argv: str) -> dict:
-    done = subprocess.run([sys.executable, "-c", PROBE, json.dumps(HEAVY), *argv],
+def probe(*argv: str, first: str = "") -> dict:
+    done = subprocess.run([sys.executable, "-c", PROBE, json.dumps(HEAVY), first, *argv],
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     return json.loads(done.stdout)
@@ -60,11 +75,12 @@ def test_build_parser_imports_no_heavy_module() -> None:
 
 
 def test_the_probe_sees_heavy_imports() -> None:
-    # the probe itself can fail: running a command's --help that imports them is seen
-    assert "starlette" in probe("dashboard", "--help")["loaded"]
+    # the probe itself can fail: a heavy module imported in its interpreter is seen
+    loaded = probe("dashboard", "--help", first="brahma.host.dashboard")["loaded"]
+    assert "starlette" in loaded and "numpy" in loaded
 
 
-@pytest.mark.parametrize("command", sorted(set(COMMANDS) - HELP_IMPORTS_HEAVY))
+@pytest.mark.parametrize("command", COMMANDS)
 def test_command_help_imports_no_heavy_module(command: str) -> None:
     r = probe(command, "--help")
     assert r["code"] == 0
@@ -101,7 +117,7 @@ def test_brahma_command_help(argv: tuple[str, ...]) -> None:
 
 
 def test_dashboard_help_lists_the_default_scopes() -> None:
-    from brahma.host.dashboard import DEFAULT_SCOPES
+    from brahma.host.scopes import DEFAULT_SCOPES
 
     out = io.StringIO()
     with contextlib.redirect_stdout(out), pytest.raises(SystemExit):
@@ -111,90 +127,55 @@ def test_dashboard_help_lists_the_default_scopes() -> None:
         assert f"{s.title}:{','.join(s.signals)}" in text
 
 
-def test_constants_read_by_the_parsers_are_the_modules_values(monkeypatch) -> None:
-    seen: list[tuple[str, str]] = []
-    lookup = source_constants._constant
-
-    def recording(module: str, name: str, stack: frozenset) -> object:
-        seen.append((module, name))
-        return lookup(module, name, stack)
-
-    monkeypatch.setattr(source_constants, "_constant", recording)
-    cli.build_parser()
-    assert ("brahma.model.plant", "COUPLINGS") in seen
-    assert ("brahma.sim.integrators", "METHODS") in seen  # via scenario's INTEGRATORS = METHODS
-    for module, name in sorted(set(seen)):
-        assert constant(module, name) == getattr(importlib.import_module(module), name), \
-            f"{module}.{name}"
+LIGHT_PROBE = """
+import importlib, json, sys
+before = set(sys.modules)
+for name in json.loads(sys.argv[1]):
+    importlib.import_module(name)
+print(json.dumps(sorted(set(sys.modules) - before)))
+"""
 
 
-SAMPLE = '''
-"""A module the lookup reads but must never run."""
-from types import MappingProxyType
-from json import JSONDecodeError as ALIAS_OF_CLASS
-from string import digits as DIGITS
-
-raise RuntimeError("imported")
-
-NUMBERS = (1, 2.5, -3, "x", None)
-NESTED = {"a": [1, 2], "b": {"c": (3,)}}
-SAME = NUMBERS
-FROZEN = MappingProxyType({"k": "v"})
-TYPED: tuple[str, ...] = ("t",)
-TWICE = 1
-if DIGITS:
-    TWICE = 2
-CALL = sum((1, 2))
-SELF = SELF
-ANNOTATED_ONLY: int
+def test_light_modules_import_only_the_standard_library() -> None:
+    light = sorted({m for _, _, m in LIGHT_CONSTANTS})
+    done = subprocess.run([sys.executable, "-c", LIGHT_PROBE, json.dumps(light)],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    new = json.loads(done.stdout)
+    assert set(light) <= set(new)  # the probe saw them
+    foreign = [m for m in new if m.split(".")[0] not in (*sys.stdlib_module_names, "brahma")]
+    assert foreign == []
+    # and of brahma, only packages, the light modules and the dependency-free brahma.errors
+    assert [m for m in new if m.startswith("brahma.") and m not in light
+            and not hasattr(importlib.import_module(m), "__path__")] == ["brahma.errors"]
 
 
-def FUNC():
-    HIDDEN = 1
-'''
+def bindings(module: str, name: str) -> list[ast.stmt]:
+    """The top-level statements of `module`'s source that bind `name`."""
+    found = []
+    for stmt in ast.parse(inspect.getsource(importlib.import_module(module))).body:
+        if isinstance(stmt, ast.Assign | ast.AnnAssign):
+            targets = stmt.targets if isinstance(stmt, ast.Assign) else [stmt.target]
+            bound = [t.id for t in targets if isinstance(t, ast.Name)]
+        elif isinstance(stmt, ast.ImportFrom | ast.Import):
+            bound = [a.asname or a.name for a in stmt.names]
+        elif isinstance(stmt, ast.ClassDef | ast.FunctionDef):
+            bound = [stmt.name]
+        else:
+            bound = []
+        if name in bound:
+            found.append(stmt)
+    return found
 
 
-@pytest.fixture
-def sample(tmp_path, monkeypatch) -> str:
-    (tmp_path / "brahma_cli_sample.py").write_text(SAMPLE)
-    monkeypatch.syspath_prepend(str(tmp_path))
-    yield "brahma_cli_sample"
-    assert "brahma_cli_sample" not in sys.modules
-
-
-def test_lookup_evaluates_literals_names_and_imports(sample: str) -> None:
-    assert constant(sample, "NUMBERS") == (1, 2.5, -3, "x", None)
-    assert constant(sample, "NESTED") == {"a": [1, 2], "b": {"c": (3,)}}
-    assert constant(sample, "SAME") == (1, 2.5, -3, "x", None)
-    assert dict(constant(sample, "FROZEN")) == {"k": "v"}
-    assert constant(sample, "TYPED") == ("t",)
-    assert constant(sample, "DIGITS") == "0123456789"  # followed into the string module's source
-
-
-def line(text: str) -> int:
-    return SAMPLE.splitlines().index(text) + 1
-
-
-@pytest.mark.parametrize(("name", "message"), [
-    ("TWICE", f"TWICE: bound more than once (lines {line('TWICE = 1')}, "
-              f"{line('    TWICE = 2')})"),
-    ("CALL", f"CALL: not a literal constant (line {line('CALL = sum((1, 2))')}: Call)"),
-    ("SELF", "SELF: defined in terms of itself"),
-    ("ANNOTATED_ONLY", f"ANNOTATED_ONLY: not a literal constant (line "
-                       f"{line('ANNOTATED_ONLY: int')}: AnnAssign)"),
-    ("FUNC", f"FUNC: not a literal constant (line {line('def FUNC():')}: FunctionDef)"),
-    ("HIDDEN", "brahma_cli_sample has no module-level binding of 'HIDDEN'"),
-    # followed into json, then json.decoder (a relative import), to a class
-    ("ALIAS_OF_CLASS", "json.decoder.JSONDecodeError: not a literal constant"),
-])
-def test_lookup_refuses_what_is_not_a_constant(sample: str, name: str, message: str) -> None:
-    with pytest.raises(LookupError) as e:
-        constant(sample, name)
-    assert message in str(e.value)
-
-
-def test_lookup_of_a_module_without_source() -> None:
-    with pytest.raises(LookupError, match="no Python source"):
-        constant("sys", "maxsize")
-    with pytest.raises(LookupError, match="no Python source"):
-        constant("brahma.no_such_module", "X")
+@pytest.mark.parametrize(("owner", "name", "light"), LIGHT_CONSTANTS,
+                         ids=[f"{o}.{n}" for o, n, _ in LIGHT_CONSTANTS])
+def test_owner_reexports_the_light_definition(owner: str, name: str, light: str) -> None:
+    # the owner's name is the light module's object, bound once, by importing it from there (an
+    # equal copy in the owner could drift from what the parsers show)
+    assert getattr(importlib.import_module(owner), name) is \
+        getattr(importlib.import_module(light), name)
+    found = bindings(owner, name)
+    assert len(found) == 1, f"{owner} binds {name} {len(found)} times"
+    assert isinstance(found[0], ast.ImportFrom) and found[0].module == light, \
+        f"{owner}.{name} is not imported from {light} (line {found[0].lineno})"

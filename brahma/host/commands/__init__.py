@@ -5,7 +5,8 @@ The CLI discovers the modules here, so adding a command never edits a shared fil
 
 Every `brahma` call imports all of these modules and runs every `register`, so they stay cheap:
 the libraries a command needs (NumPy, SciPy, Pinocchio, Zenoh, Starlette, ...) are imported in
-its handler, and a constant of a heavy module that a parser shows (choices, a default) is read
-with `brahma.host.source_constants.constant` instead of importing that module
-(tests/host/test_cli_imports.py checks it; bench/bench_cli.py times the start-up).
+its handler, and a constant that a parser shows (choices, a default) is imported from the small
+standard-library-only module its heavy owner takes it from (e.g. `brahma.model.choices` for
+`brahma.model.plant.COUPLINGS`; tests/host/test_cli_imports.py checks it; bench/bench_cli.py
+times the start-up).
 """

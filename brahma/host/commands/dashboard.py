@@ -7,29 +7,14 @@ from pathlib import Path
 
 from brahma.errors import UsageError
 from brahma.host.commands.ext import add_connection_options, connect
-
-_SCOPE_HELP = "a plot (repeatable); default: "
-
-
-class _HelpFormatter(argparse.HelpFormatter):
-    """Completes --scope's help with the default scopes when the help is shown: they are
-    `brahma.host.dashboard.DEFAULT_SCOPES`, objects of a module that imports Starlette, uvicorn
-    and the External Mode client, so only `brahma dashboard --help` imports it."""
-
-    def _get_help_string(self, action: argparse.Action) -> str | None:
-        text = super()._get_help_string(action)
-        if action.dest != "scope" or text != _SCOPE_HELP:
-            return text
-        from brahma.host.dashboard import DEFAULT_SCOPES
-
-        return text + "; ".join(f"{s.title}:{','.join(s.signals)}" for s in DEFAULT_SCOPES)
+from brahma.host.scopes import DEFAULT_SCOPES, Scope
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("dashboard", help="browser dashboard: live scopes, parameters, run "
                        "control, E-stop", description="Serve the External Mode dashboard of a "
                        "running target at http://HOST:PORT/ (open it with ?token=... once, or "
-                       "type the token in the page).", formatter_class=_HelpFormatter)
+                       "type the token in the page).")
     add_connection_options(p)
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     p.add_argument("--port", type=int, default=8050)
@@ -39,14 +24,15 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="linear model .npz of the plant, for the eigenvalue-set gain change")
     p.add_argument("--gain-param", default="K", help="the gain parameter (default K)")
     p.add_argument("--scope", action="append", default=[], metavar="TITLE:SIG[,SIG][:UNIT]",
-                   help=_SCOPE_HELP)
+                   help="a plot (repeatable); default: "
+                   + "; ".join(f"{s.title}:{','.join(s.signals)}" for s in DEFAULT_SCOPES))
     p.add_argument("--update-hz", type=float, default=20.0, help="page updates per second")
     p.add_argument("--sample-hz", type=float, default=50.0, help="samples per second per signal")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from brahma.host.dashboard import DEFAULT_SCOPES, DashboardHub, Scope, serve
+    from brahma.host.dashboard import DashboardHub, serve
 
     if args.model is not None and not args.model.is_file():
         raise UsageError(f"--model: no such file {args.model}")

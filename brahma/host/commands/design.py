@@ -8,8 +8,8 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from brahma.control.choices import THESIS_EIGENVALUE_SETS
 from brahma.errors import UsageError
-from brahma.host.source_constants import constant
 
 if TYPE_CHECKING:
     import numpy as np
@@ -39,8 +39,7 @@ An impossible request exits with code 2 and names the problem."""
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("design", help="design a servo gain K (eigenstructure or LQR)",
-                       description=_DESCRIPTION.format(sets=", ".join(constant(
-                           "brahma.control.eigsets", "THESIS_EIGENVALUE_SETS"))),
+                       description=_DESCRIPTION.format(sets=", ".join(THESIS_EIGENVALUE_SETS)),
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     # argparse takes "-40x12,..." for an option; let any "-<digit>" word be a value (this
     # parser has no options that look like negative numbers)

@@ -8,14 +8,13 @@ import sys
 from pathlib import Path
 
 from brahma.errors import ConfigError, UsageError
-from brahma.host.source_constants import constant
+from brahma.model.choices import FINGERS
 
 # format -> (module, function(hand, fingers) -> text); imported when the command runs
 _FORMATS = {"urdf": ("brahma.model.urdf", "hand_urdf"), "mjcf": ("brahma.model.mjcf", "hand_mjcf")}
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    fingers = constant("brahma.model.params", "FINGERS")
     p = sub.add_parser("export", help="write the hand as URDF or MJCF",
                        description="Write the hand model (thesis §2.3 frames, SI units) as URDF "
                        "(ROS, Pinocchio) or MJCF (MuJoCo).")
@@ -24,7 +23,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--params", type=Path, default=None,
                    help="hand parameter file (TOML; default: the bundled BRAHMA hand)")
     p.add_argument("--fingers", default=None,
-                   help=f"comma-separated subset of {','.join(fingers)} (default: all); "
+                   help=f"comma-separated subset of {','.join(FINGERS)} (default: all); "
                    "written in the order I..V")
     p.set_defaults(func=run)
 
@@ -41,7 +40,7 @@ def _fingers(text: str | None) -> tuple[str, ...] | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from brahma.model.params import FINGERS, load_hand
+    from brahma.model.params import load_hand
 
     fingers = _fingers(args.fingers)
     hand = load_hand(args.params)

@@ -13,7 +13,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from brahma.errors import UsageError
-from brahma.host.source_constants import constant
+from brahma.hil.external_defaults import DEFAULT_PORT
+from brahma.host.client_defaults import TOKEN_ENV
 
 if TYPE_CHECKING:
     from brahma.hil.external_protocol import Ack, ParamInfo, RunReport
@@ -24,7 +25,7 @@ CONNECT_ENV = "BRAHMA_CONNECT"
 
 def default_connect() -> str:
     """The target endpoint --connect defaults to (the External Mode port on loopback)."""
-    return f"tcp/127.0.0.1:{constant('brahma.hil.external', 'DEFAULT_PORT')}"
+    return f"tcp/127.0.0.1:{DEFAULT_PORT}"
 
 
 def add_connection_options(p: argparse.ArgumentParser) -> None:
@@ -34,7 +35,7 @@ def add_connection_options(p: argparse.ArgumentParser) -> None:
                    help=f"target endpoint (default: env {CONNECT_ENV} or {default})")
     p.add_argument("--token", default=None,
                    help="token for writes and commands (default: env "
-                        f"{constant('brahma.host.client', 'TOKEN_ENV')})")
+                        f"{TOKEN_ENV})")
     p.add_argument("--rig", default="default", help="rig name of the link (default: default)")
     p.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for answers")
 

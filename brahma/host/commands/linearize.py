@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from brahma.errors import ConfigError, UsageError
-from brahma.host.source_constants import constant
+from brahma.model.choices import ARMATURES, COUPLINGS
 
 if TYPE_CHECKING:
     import numpy as np
@@ -22,17 +22,15 @@ Outputs are the joint angles then the joint rates; E selects the joint angles.""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    couplings = constant("brahma.model.plant", "COUPLINGS")
-    armatures = constant("brahma.model.plant", "ARMATURES")
     p = sub.add_parser("linearize", help="linear plant model (A, B, C, D) to a .npz",
                        description=_DESCRIPTION,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--fingers", default="III,IV,V",
                    help="comma list of fingers I..V, or 'all' (default: III,IV,V as in §4)")
     p.add_argument("--out", required=True, type=Path, help="output .npz")
-    p.add_argument("--coupling", default="rigid", help=f"{' | '.join(couplings)} (default rigid)")
+    p.add_argument("--coupling", default="rigid", help=f"{' | '.join(COUPLINGS)} (default rigid)")
     p.add_argument("--armature", default="reduced",
-                   help=f"{' | '.join(armatures)} (default reduced)")
+                   help=f"{' | '.join(ARMATURES)} (default reduced)")
     p.add_argument("--posture", default=None,
                    help="gravity posture of the hand parameter file (default: its default)")
     p.add_argument("--q0", default="0",

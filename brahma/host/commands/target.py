@@ -12,7 +12,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from brahma.errors import ConfigError, UsageError
-from brahma.host.source_constants import constant
+from brahma.hil.scenario_choices import INTEGRATORS, REFERENCE_KINDS
+from brahma.host.client_defaults import TOKEN_ENV
+from brahma.model.choices import ARMATURES, COUPLINGS
 
 if TYPE_CHECKING:
     from brahma.hil.target import Target
@@ -77,10 +79,6 @@ def _priority(text: str) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    couplings = constant("brahma.model.plant", "COUPLINGS")
-    armatures = constant("brahma.model.plant", "ARMATURES")
-    references = constant("brahma.hil.scenario", "REFERENCE_KINDS")
-    integrators = constant("brahma.hil.scenario", "INTEGRATORS")
     p = sub.add_parser("target", help="run plant and controller in real time (HIL target)",
                        description=_DESCRIPTION,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -94,11 +92,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="steps per task kept in the trace, the last ones (default 10000)")
     p.add_argument("--fingers", default="III,IV,V",
                    help="comma list of fingers I..V, or 'all' (default III,IV,V as in §4)")
-    p.add_argument("--coupling", choices=couplings, default="flexible",
+    p.add_argument("--coupling", choices=COUPLINGS, default="flexible",
                    help="plant coupling (default flexible; the design is always rigid)")
-    p.add_argument("--armature", choices=armatures, default="reduced",
+    p.add_argument("--armature", choices=ARMATURES, default="reduced",
                    help="plant armature model (default reduced)")
-    p.add_argument("--reference", choices=references, default="step",
+    p.add_argument("--reference", choices=REFERENCE_KINDS, default="step",
                    help="step (Eq. 4.17), pulse, half-wave sine or zero (default step)")
     p.add_argument("--eigs", default="nominal",
                    help="closed-loop eigenvalues of the design: nominal, set1, set2, set3 or "
@@ -117,7 +115,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="parameter values and timed changes (TOML or JSON)")
     p.add_argument("--hand", type=Path, default=None, metavar="HAND.toml",
                    help="hand parameter file (default: the built-in BRAHMA hand)")
-    p.add_argument("--integrator", choices=integrators, default="imex_midpoint",
+    p.add_argument("--integrator", choices=INTEGRATORS, default="imex_midpoint",
                    help="fixed-step method of the plant (default imex_midpoint, the "
                         "integrator study's real-time choice)")
     p.add_argument("--substeps", type=_substeps, default=None, metavar="N|auto",
@@ -130,8 +128,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="serve External Mode at this endpoint (loopback unless --allow-remote)")
     p.add_argument("--token", default=None,
                    help="token for External Mode writes and commands (default: env "
-                        f"{constant('brahma.host.client', 'TOKEN_ENV')}; "
-                        "neither: a generated one, printed)")
+                        f"{TOKEN_ENV}; neither: a generated one, printed)")
     p.add_argument("--allow-remote", action="store_true",
                    help="let --ext listen on a non-loopback address (the token crosses in clear)")
     p.set_defaults(func=run)
@@ -191,7 +188,6 @@ def build_target(args: argparse.Namespace, task_wrapper: Any = None) -> Target:
 
 def run(args: argparse.Namespace) -> int:
     from brahma.hil.target_external import TargetControl, run_external
-    from brahma.host.client import TOKEN_ENV
 
     _check(args)
     stop = threading.Event()
