@@ -6,68 +6,40 @@ stop at 0 V, the device's own watchdog, a killed node seen as a stale stream, an
 import json
 import math
 import signal
-import subprocess
 import sys
-import tempfile
 import time
 
 import pytest
+from helpers.device_process import DeviceNodeProcess
 
 from brahma.hil import device_model as dm
 from brahma.hil.link import Link, free_local_port
-from brahma.hil.schema import FLAG_SIMULATED, Command, CommandCode, NodeState, SensorsIn
+from brahma.hil.schema import FLAG_SIMULATED, NodeState, SensorsIn
 from brahma.host import cli
 from brahma.io.codes import volts_to_code
 from brahma.io.counter import to_signed
-from brahma.io.device_board import (
-    COMMAND_TOPIC,
-    DeviceCode,
-    DeviceDac,
-    DeviceQuadrature,
-    StaleStreamError,
-    sensors_topic,
-)
+from brahma.io.device_board import DeviceCode, StaleStreamError, sensors_topic
 
 DEADLINE_S = 20.0
 PERIOD_S = 1e-3
 COUNTS_PER_RAD = 2000 / (2 * math.pi)
 
 
-class Device:
+class Device(DeviceNodeProcess):
     """A `brahma device` process and this side's link and boards."""
 
     def __init__(self, rig, *args, mode="free", node_id=11):
         port = free_local_port()
-        self.link = Link.open(1, rig=rig, listen=[f"tcp/127.0.0.1:{port}"])
-        self.stderr = tempfile.TemporaryFile(mode="w+")
-        self.proc = subprocess.Popen(
+        super().__init__(
+            Link.open(1, rig=rig, listen=[f"tcp/127.0.0.1:{port}"]),
             [sys.executable, "-m", "brahma.host.cli", "device", "--node-id", str(node_id),
              "--connect", f"tcp/127.0.0.1:{port}", "--rig", rig, "--channel", "0",
              "--mode", mode, "--idle-timeout-s", "60", *args],
-            stdout=subprocess.PIPE, stderr=self.stderr, text=True)
-        self.dac = DeviceDac(self.link)
-        self.quad = DeviceQuadrature(self.link, self.dac)
-        self.dac.configure()
-        self.quad.configure({"mode": mode, "activate_timeout_s": DEADLINE_S})
-
-    def activate(self):
-        self.dac.activate()
-        self.quad.activate()
+            {"mode": mode, "activate_timeout_s": DEADLINE_S})
 
     def stop(self):
         """STOP command; the node's JSON summary (None if it was killed)."""
-        out = None
-        if self.proc.poll() is None:
-            self.link.publish(COMMAND_TOPIC, Command(CommandCode.STOP), tick=0)
-            try:
-                out, _ = self.proc.communicate(timeout=DEADLINE_S)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.communicate()
-        for board in (self.quad, self.dac):
-            board.release()
-        self.link.close()
-        self.stderr.close()
+        out = self.stop_process(DEADLINE_S)
         return json.loads(out) if out else None
 
 

@@ -7,6 +7,7 @@ import threading
 import time
 
 import pytest
+from helpers.external_standins import StandInRunControl
 
 from brahma.errors import ConfigError
 from brahma.hil.demo_target import DemoTargetProcess
@@ -36,30 +37,11 @@ TOKEN = "t0ken-for-tests"
 DEADLINE_S = 10.0
 
 
-class StoppedTarget:
-    """A run control whose run is not ticking (so writes stay queued)."""
+class StoppedTarget(StandInRunControl):
+    """A run control whose run is not ticking (so writes stay queued), at tick 7."""
 
     def __init__(self):
-        self.calls = []
-
-    def _call(self, name):
-        self.calls.append(name)
-        return 7
-
-    def start(self):
-        return self._call("start")
-
-    def stop(self):
-        return self._call("stop")
-
-    def reset(self):
-        return self._call("reset")
-
-    def estop(self):
-        return self._call("estop")
-
-    def status(self):
-        return RunReport(NodeState.STOPPED, 7)
+        super().__init__(tick=7)
 
 
 def make_params():

@@ -2,16 +2,14 @@
 optionally a FaultyLink, and the device boards), as a target would drive it."""
 
 import json
-import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
+from helpers.device_process import DeviceNodeProcess
+
 from brahma.hil.faults import FaultyLink
 from brahma.hil.link import Link, free_local_port
-from brahma.hil.schema import Command, CommandCode
-from brahma.io.device_board import COMMAND_TOPIC, DeviceDac, DeviceQuadrature
 
 DEADLINE_S = 20.0
 FAULT_DEVICE = Path(__file__).with_name("fault_device.py")
@@ -19,7 +17,7 @@ DEVICE_NODE = 11
 EXT_TOKEN = "reliability-ext-token"  # the session's `brahma target --ext` (conftest)
 
 
-class DeviceProcess:
+class DeviceProcess(DeviceNodeProcess):
     """A device node process (channel 0, free mode: `DeviceNode`, as `brahma device` runs it,
     started by fault_device.py, which skips the CLI's 4 s start) connected to this side's
     link on `rig`. `faults`: a spec for this side's publishers (the DAC frames and commands it
@@ -30,27 +28,17 @@ class DeviceProcess:
                  watchdog_s=0.1):
         port = free_local_port()
         listen = [f"tcp/127.0.0.1:{port}"]
-        self.link = (Link.open(1, rig=rig, listen=listen) if faults is None
-                     else FaultyLink.open(1, faults=faults, rig=rig, listen=listen))
-        self.stderr = tempfile.TemporaryFile(mode="w+")
+        link = (Link.open(1, rig=rig, listen=listen) if faults is None
+                else FaultyLink.open(1, faults=faults, rig=rig, listen=listen))
         self.summary = None
         self.rig = rig
         self.endpoint = f"tcp/127.0.0.1:{free_local_port()}"  # the device's own, for others
-        self.proc = subprocess.Popen(
+        super().__init__(
+            link,
             [sys.executable, str(FAULT_DEVICE), "--node-id", str(DEVICE_NODE), "--connect",
              listen[0], "--listen", self.endpoint, "--rig", rig, "--inject",
              device_faults or "none", "--watchdog-s", str(watchdog_s)],
-            stdout=subprocess.PIPE, stderr=self.stderr, text=True)
-        self.dac = DeviceDac(self.link)
-        self.quad = DeviceQuadrature(self.link, self.dac)
-        self.dac.configure()
-        self.quad.configure({"mode": "free", "activate_timeout_s": DEADLINE_S,
-                             "stale_after": stale_after})
-
-    def activate(self):
-        self.dac.activate()
-        self.quad.activate()
-        return self
+            {"mode": "free", "activate_timeout_s": DEADLINE_S, "stale_after": stale_after})
 
     def drive(self, volts, seconds, period_s=2e-3, read=True):
         """Write `volts` every period for `seconds` (and read the counter), as a target loop."""
@@ -66,24 +54,10 @@ class DeviceProcess:
         Idempotent: a second call returns the first one's answer."""
         if self.link.closed:
             return self.summary
-        out = None
-        if self.proc.poll() is None:
-            self.link.publish(COMMAND_TOPIC, Command(CommandCode.STOP), tick=0)
-            try:
-                out, _ = self.proc.communicate(timeout=DEADLINE_S)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.communicate()
-        else:  # it ended already (killed, or told to stop by another node)
-            out, _ = self.proc.communicate()
-        for board in (self.quad, self.dac):
-            board.release()
-        self.link.close()
-        self.stderr.close()
+        out = self.stop_process(DEADLINE_S)
         lines = (out or "").strip().splitlines()
         self.summary = json.loads(lines[-1]) if lines else None
         return self.summary
-
 
 
 def wait_for(condition, timeout_s=DEADLINE_S, period_s=0.005):

@@ -8,11 +8,11 @@
   with the token.
 """
 
-import threading
 import time
 
 import numpy as np
 import pytest
+from helpers.external_standins import StandInRunControl
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -24,13 +24,12 @@ from brahma.hil.external_protocol import (
     ListParams,
     ListSignals,
     RunCommand,
-    RunReport,
     SetParams,
     StreamRequest,
     encode_body,
 )
 from brahma.hil.link import Inbox, Link, free_local_port
-from brahma.hil.schema import DacOut, Message, NodeState, encode
+from brahma.hil.schema import DacOut, Message, encode
 from brahma.rt import ParamServer, ParamSpec, TapSet
 
 FUZZ = settings(max_examples=700, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -72,34 +71,6 @@ def test_an_inbox_takes_any_bytes_and_accounts_for_each_once(batch):
 
 # --------------------------------------------------------------------------- External Mode
 
-class StandInControl:
-    """A run control that is always running at tick 100 (thread-safe, returns at once)."""
-
-    def __init__(self):
-        self.lock = threading.Lock()
-        self.calls = []
-
-    def _call(self, name):
-        with self.lock:
-            self.calls.append(name)
-        return 100
-
-    def start(self):
-        return self._call("start")
-
-    def stop(self):
-        return self._call("stop")
-
-    def reset(self):
-        return self._call("reset")
-
-    def estop(self):
-        return self._call("estop")
-
-    def status(self):
-        return RunReport(NodeState.STOPPED, 100)
-
-
 VALID = [encode_body(b) for b in (
     GetStatus(), ListParams(()), ListParams(("kp",)), ListSignals(()),
     RunCommand(sch.CommandCode.ESTOP, TOKEN), RunCommand(sch.CommandCode.START, "bad"),
@@ -129,7 +100,7 @@ def server_setup():
     params.declare("kp", ParamSpec("float", range=(0.0, 10.0)), 1.0)
     taps = TapSet()
     taps.add("u")
-    control = StandInControl()
+    control = StandInRunControl(tick=100)  # returns at once, thread-safe
     link = Link.open(0, rig="fuzz", listen=[f"tcp/127.0.0.1:{free_local_port()}"])
     server = ExternalModeServer(link, params, taps, control, TOKEN)
     yield server, params, control

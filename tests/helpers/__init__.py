@@ -1,0 +1,1 @@
+"""Code shared by more than one test folder (importable as `helpers`: see tests/conftest.py)."""
