@@ -320,7 +320,8 @@ def report(args: argparse.Namespace, run_dir: Path, summary: dict, samples: list
     link = target.get("link") or {}
     remote = link.get("remote") or {}
     ctl = (summary.get("messages") or {}).get("controller") or link.get("controller") or {}
-    running = [s for s in samples if s.state == "RUNNING" and s.tick is not None]
+    # tick -1: RUNNING before the first tick (the start gate): not a point of the tick clock
+    running = [s for s in samples if s.state == "RUNNING" and s.tick is not None and s.tick >= 0]
     print(f"soak: rig classical --degrade, variant {args.variant}, {args.minutes:g} min "
           f"({args.minutes * 60:g} s run), warm-up {warmup_s:g} s, sample every "
           f"{args.sample_s:g} s, {len(samples)} samples ({len(running)} while running); run "
