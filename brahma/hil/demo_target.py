@@ -48,6 +48,7 @@ from brahma.hil.link import free_local_port
 from brahma.hil.schema import NodeState
 from brahma.rt import Executive, ExecutiveConfig, ParamServer, ParamSpec, RtSettings, TapSet
 from brahma.rt.result import RunResult, RunStatus
+from brahma.rt.threads import NamedThread
 
 BASE_RATE_HZ = 1000.0
 CONTROL_DIVISOR = 4  # 250 Hz, Ts = 4 ms
@@ -237,7 +238,7 @@ class DemoTarget:
             for task in self.timed:
                 task.reset()
             self.tick = -1
-            self._thread = threading.Thread(target=self._run, name="demo:executive",
+            self._thread = NamedThread(target=self._run, name="demo:executive",
                                             daemon=True)
             self._thread.start()
             return 0

@@ -71,6 +71,7 @@ from brahma.hil.schema import (
 )
 from brahma.rt.params import ParameterError, ParamServer
 from brahma.rt.taps import TapSet
+from brahma.rt.threads import NamedThread
 
 log = logging.getLogger("brahma.hil.external")
 
@@ -228,8 +229,8 @@ class ExternalModeServer:
             self._link = Link.open(self._node_id, rig=self._rig, listen=self._endpoints)
         self._inbox = self._link.subscribe(REQUEST_TOPIC, callback=self._on_message,
                                            queue_size=1)
-        self._threads = [threading.Thread(target=self._serve, name="ext:requests", daemon=True),
-                         threading.Thread(target=self._stream_loop, name="ext:stream",
+        self._threads = [NamedThread(target=self._serve, name="ext:requests", daemon=True),
+                         NamedThread(target=self._stream_loop, name="ext:stream",
                                           daemon=True)]
         for th in self._threads:
             th.start()

@@ -48,6 +48,7 @@ from typing import Any, Protocol
 
 from brahma.errors import BrahmaError, ConfigError
 from brahma.hil.link import Clock, Link, LinkConfig
+from brahma.rt.threads import NamedThread
 
 _UNITS_S = {"ns": 1e-9, "us": 1e-6, "ms": 1e-3, "s": 1.0}
 _DURATION = re.compile(r"(\d+(?:\.\d*)?|\.\d+)(ns|us|ms|s)")
@@ -269,7 +270,7 @@ class _Scheduler:
                 return
             heapq.heappush(self._heap, (due_ns, next(self._order), action, data))
             if self._thread is None:
-                self._thread = threading.Thread(target=self._run, name="faults:scheduler",
+                self._thread = NamedThread(target=self._run, name="faults:scheduler",
                                                 daemon=True)
                 self._thread.start()
             self._cond.notify()

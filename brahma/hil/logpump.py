@@ -16,6 +16,7 @@ from collections.abc import Callable
 from brahma.logs import RunLogWriter
 from brahma.rt.params import ParamServer
 from brahma.rt.taps import TapSet
+from brahma.rt.threads import NamedThread
 
 # samples handed to the writer between two voluntary GIL releases of the pump thread
 _YIELD_EVERY = 16
@@ -94,7 +95,7 @@ class LogPump:
         if self._thread is not None:
             raise RuntimeError("the log pump is already running")
         self._stop.clear()
-        self._thread = threading.Thread(target=self._run, name="log pump", daemon=True,
+        self._thread = NamedThread(target=self._run, name="log pump", daemon=True,
                                         args=(period_s, status, status_every_s, drain))
         self._thread.start()
 

@@ -69,6 +69,7 @@ from brahma.io.quadrature import QuadratureBoard
 from brahma.model.params import HandModel, load_hand
 from brahma.rt import OverrunPolicy, RtSettings, RunStatus
 from brahma.rt.rtsetup import apply_thread, restore_thread
+from brahma.rt.threads import NamedThread
 
 
 class NodeMissingError(BrahmaError):
@@ -286,7 +287,7 @@ class RigTarget:
         with self._lock:
             if self._thread is not None:
                 raise RunControlError("this target has run already (a rig target runs once)")
-            self._thread = threading.Thread(target=self._run, args=(duration_s,),
+            self._thread = NamedThread(target=self._run, args=(duration_s,),
                                             name="rig target", daemon=True)
             self._thread.start()
 

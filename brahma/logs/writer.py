@@ -37,6 +37,7 @@ from brahma import __version__
 from brahma.logs import schema
 from brahma.logs.errors import LogError
 from brahma.logs.mcap_stream import McapStreamWriter
+from brahma.rt.threads import NamedThread
 
 _COMPRESSION = {"zstd": "zstd", "lz4": "lz4", "none": ""}
 _SAMPLE, _JSON, _REGISTER, _CLOSE = range(4)
@@ -137,7 +138,7 @@ class RunLogWriter:
         self._timing_channel = self._json_channel(schema.TIMING_TOPIC, schema.TIMING_SCHEMA,
                                                   "brahma_timing")
         self._mcap.flush()
-        self._thread = threading.Thread(target=self._run, name=f"RunLogWriter({self.path.name})",
+        self._thread = NamedThread(target=self._run, name=f"RunLogWriter({self.path.name})",
                                         daemon=True)
         self._thread.start()
 

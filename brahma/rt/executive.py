@@ -36,6 +36,7 @@ from brahma.rt.rtsetup import (
 )
 from brahma.rt.stats import TimingRecorder
 from brahma.rt.task import OverrunPolicy, Task, TaskSpec
+from brahma.rt.threads import NamedThread
 from brahma.rt.timing import now_ns
 from brahma.rt.trace import TaskTrace
 
@@ -237,7 +238,7 @@ class Executive:
         prios = _priorities(self._specs, self.config.rt.fifo_priority)
         # the barrier's action sets the time origin once every thread is set up and waiting
         ready = threading.Barrier(n + 1, action=lambda: self._set_origin(state))
-        threads = [threading.Thread(target=task_loop, name=f"rt:{s.name}", daemon=True,
+        threads = [NamedThread(target=task_loop, name=f"rt:{s.name}", daemon=True,
                                     args=(state, i, i == fastest, prios[i], ready))
                    for i, s in enumerate(self._specs)]
         for th in threads:

@@ -96,7 +96,7 @@ class RtReport:
         return out
 
 
-def _libc() -> ctypes.CDLL | None:
+def load_libc() -> ctypes.CDLL | None:
     name = ctypes.util.find_library("c")
     if name is None:
         return None
@@ -138,7 +138,7 @@ def restore_thread(restore: ThreadRestore) -> None:
         except OSError:
             pass
     if restore.timer_slack_ns is not None:
-        libc = _libc()
+        libc = load_libc()
         if libc is not None:
             libc.prctl(_PR_SET_TIMERSLACK, ctypes.c_ulong(restore.timer_slack_ns), 0, 0, 0)
 
@@ -179,7 +179,7 @@ def _apply_affinity(cpus: frozenset[int] | None, restore: ThreadRestore) -> Appl
 def _apply_slack(slack_ns: int | None, restore: ThreadRestore) -> Applied:
     if slack_ns is None:
         return Applied.skipped()
-    libc = _libc()
+    libc = load_libc()
     if libc is None:
         return Applied(True, False, "libc not found")
     old = libc.prctl(_PR_GET_TIMERSLACK, 0, 0, 0, 0)
@@ -234,7 +234,7 @@ def apply_process(settings: RtSettings) -> tuple[Applied, Applied, ProcessRestor
 
 
 def _mlockall(restore: ProcessRestore) -> Applied:
-    libc = _libc()
+    libc = load_libc()
     if libc is None:
         return Applied(True, False, "libc not found")
     if libc.mlockall(_MCL_CURRENT | _MCL_FUTURE) != 0:
@@ -253,6 +253,6 @@ def restore_process(restore: ProcessRestore) -> None:
         if restore.gc_was_enabled:
             gc.enable()
     if restore.unlock:
-        libc = _libc()
+        libc = load_libc()
         if libc is not None:
             libc.munlockall()
