@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import enum
 import json
+import math
 import time
 from collections import deque
 from collections.abc import Callable
@@ -112,10 +113,16 @@ class WatchdogCode(enum.IntEnum):
     TRIP = 1  # outputs at 0 V: no command for W controller periods
     RESUME = 2  # commands again (degrade policy): the outputs follow them
     NO_FIRST_COMMAND = 3  # no command at all within the start allowance
+    LAG = 4  # outputs at 0 V: the target runs more than the max lag behind real time
+    LAG_END = 5  # caught up (degrade policy): the outputs follow the commands again
 
 
 class WatchdogTripError(BrahmaError):
     """The controller node's commands stopped: the outputs are at 0 V and the run ends."""
+
+
+class RealtimeLostError(WatchdogTripError):
+    """The target fell more than the max lag behind real time: 0 V and the run ends."""
 
 
 def scenario_for(rig: Rig, **choices: Any) -> Scenario:
@@ -229,6 +236,7 @@ class TickLateness:
         self.realtime = realtime
         self._origin: int | None = None
         self._tick, self._late = -1, False
+        self.lag_ns = 0  # how far the last tick asked about ran behind its release
         self.late_ticks = 0
 
     def __call__(self, tick: int) -> bool:
@@ -237,9 +245,41 @@ class TickLateness:
         origin = now_ns() - tick * self.period_ns
         if self._origin is None or origin < self._origin:
             self._origin = origin
-        self._tick, self._late = tick, origin - self._origin > self.period_ns
+        self.lag_ns = origin - self._origin
+        self._tick, self._late = tick, self.lag_ns > self.period_ns
         self.late_ticks += self._late
         return self._late
+
+
+class LagGuard:
+    """Real time lost: the target running more than `max_lag_s` behind its schedule.
+
+    Catching up after an overrun, the executive runs ticks faster than real time while the
+    controller node answers in real time, so each command acts on more plant ticks than the
+    design assumed: a sustained lag is a longer loop delay, and the loop can go unstable (the
+    prototyping rig on two overloaded cores did, at lags of 140 to 250 ms). Past `max_lag_s`
+    the outputs go to 0 V ("lag" event); with the degrade policy they follow the commands again
+    once the lag is back under half of it ("lag_end"). `max_lag_s` 0: no guard."""
+
+    def __init__(self, max_lag_s: float) -> None:
+        if not (math.isfinite(max_lag_s) and max_lag_s >= 0):
+            raise ConfigError(f"max lag: expected a number of seconds >= 0, got {max_lag_s!r}")
+        self.max_lag_ns = round(max_lag_s * 1e9)
+        self.lost = False
+        self.max_seen_ns = 0
+
+    def check(self, lag_ns: int) -> str | None:
+        """The event of this tick, "lag" or "lag_end", or None."""
+        self.max_seen_ns = max(self.max_seen_ns, lag_ns)
+        if self.max_lag_ns == 0:
+            return None
+        if not self.lost and lag_ns > self.max_lag_ns:
+            self.lost = True
+            return "lag"
+        if self.lost and lag_ns <= self.max_lag_ns // 2:
+            self.lost = False
+            return "lag_end"
+        return None
 
 
 # ----------------------------------------------------------------------------- boards
@@ -486,7 +526,7 @@ class RemoteController:
                  *, controller_node: int, divisor: int,
                  base_period_s: float, watchdog_periods: int, policy: str = "stop",
                  sync_wait_s: float = 0.0, first_command_s: float = 2.0,
-                 lateness: TickLateness | None = None,
+                 lateness: TickLateness | None = None, max_lag_s: float = 0.1,
                  taps_names: tuple[str, ...] = ("reference", "measured_angle", "error",
                                                 "command", "dac_code", "counts")) -> None:
         if policy not in POLICIES:
@@ -503,6 +543,7 @@ class RemoteController:
         self.watchdog = CommandWatchdog(  # no real-time limit in a run that is not real time
             watchdog_periods, divisor, max(1, round(first_command_s / base_period_s)),
             base_period_s, None if self.lateness.realtime else float("inf"))
+        self.lag = LagGuard(max_lag_s)
         self.rad_per_count = encoder.rad_per_count / encoder.gear_ratio  # joint side
         self._unwrap = CountsUnwrapper(m)
         self._first = True
@@ -545,6 +586,9 @@ class RemoteController:
         event = self.watchdog.check(tick, self.lateness(tick), now_ns())
         if event is not None:
             self._trip(event)
+        lag = self.lag.check(self.lateness.lag_ns) if self.lateness.realtime else None
+        if lag is not None:
+            self._lag_event(lag, tick)
         self.boards.enforce()
         held = 1.0 if self.boards.inhibited else 0.0
         t = tick * self.base_period_s
@@ -552,6 +596,8 @@ class RemoteController:
         self._remote_taps[1].write(tick, t, held)
         if event is not None and self.policy == "stop":
             raise WatchdogTripError(self._describe(event))
+        if lag == "lag" and self.policy == "stop":
+            raise RealtimeLostError(self.events[-1]["text"])
 
     def _apply(self, msg: Any, tick: int) -> None:
         codes = msg.body.codes
@@ -585,6 +631,23 @@ class RemoteController:
         self._record(event.as_dict() | {"policy": self.policy, "action": action,
                                         "text": self._describe(event)})
 
+    def _lag_event(self, kind: str, tick: int) -> None:
+        lag_ms, limit_ms = self.lateness.lag_ns * 1e-6, self.lag.max_lag_ns * 1e-6
+        if kind == "lag":
+            self.boards.inhibit("lag")
+            self.boards.enforce()
+            action = ("outputs at 0 V; the run stops" if self.policy == "stop" else
+                      "outputs at 0 V until the target is back within half of it")
+            text = (f"real time lost: tick {tick} ran {lag_ms:.1f} ms behind its release "
+                    f"(max lag {limit_ms:g} ms); {action}")
+        else:
+            self.boards.release("lag")
+            action = "caught up: outputs follow the commands again"
+            text = f"real time back: tick {tick} {lag_ms:.1f} ms behind; {action}"
+        self._record({"kind": kind, "tick": tick, "lag_ms": round(lag_ms, 3),
+                      "max_lag_ms": limit_ms, "policy": self.policy, "action": action,
+                      "text": text})
+
     def _describe(self, e: WatchdogEvent) -> str:
         W = self.watchdog.limit_ticks // self.divisor
         if e.kind == "no_first_command":
@@ -602,10 +665,10 @@ class RemoteController:
         self.events.append(event)
         if self.log_event is not None:
             self.log_event(event)
-        trip = event["event"] != "resume"
-        code = WatchdogCode.RESUME if not trip else (
-            WatchdogCode.NO_FIRST_COMMAND if event["event"] == "no_first_command"
-            else WatchdogCode.TRIP)
+        code = {"resume": WatchdogCode.RESUME, "no_first_command": WatchdogCode.NO_FIRST_COMMAND,
+                "lag": WatchdogCode.LAG, "lag_end": WatchdogCode.LAG_END}.get(
+                    event["event"], WatchdogCode.TRIP)
+        trip = code not in (WatchdogCode.RESUME, WatchdogCode.LAG_END)
         self.link.publish(TARGET_STATUS_TOPIC, Status(
             Severity.FAULT if trip else Severity.INFO,
             NodeState.FAULT if trip else NodeState.RUNNING, int(code),
@@ -681,6 +744,9 @@ class RemoteController:
         return {"counts": dict(self.counts), "rtt": self.rtt.summary(),
                 "command_delay_ticks": {str(k): v for k, v in sorted(self.delay_ticks.items())},
                 "late_ticks": self.lateness.late_ticks,
+                "lag": {"max_lag_ms": self.lag.max_lag_ns * 1e-6,
+                        "max_seen_ms": self.lag.max_seen_ns * 1e-6,
+                        "events": sum(e["event"] == "lag" for e in self.events)},
                 "watchdog": {"limit_ticks": self.watchdog.limit_ticks, "policy": self.policy,
                              "events": [e.as_dict() for e in self.watchdog.events]},
                 "controller_to_target": None if stats is None else stats.snapshot()}

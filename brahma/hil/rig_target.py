@@ -85,7 +85,8 @@ class RigTargetOptions:
     """listen: the target's endpoint (the rig's target node). policy: after the watchdog fired,
     "stop" the run (default) or "degrade" (0 V until commands return). sync_wait_s: how long a
     controller tick waits for its command (0: none, commands act from the tick after they
-    arrive; docs/rig.md). first_command_s: the watchdog's start allowance."""
+    arrive; docs/rig.md). first_command_s: the watchdog's start allowance. max_lag_s: past this
+    lag behind real time the outputs go to 0 V (`remote_io.LagGuard`; 0: no guard)."""
 
     listen: str
     token: str
@@ -94,6 +95,7 @@ class RigTargetOptions:
     device_mode: str = "free"
     stale_after: int = 50  # on-time reads without a new device sample: stale
     first_command_s: float = 2.0
+    max_lag_s: float = 0.1
     ready_timeout_s: float = 30.0
     link_priority: int | None = 50  # SCHED_FIFO of the link's threads when rt is requested
     inject: str | None = None  # link faults on this node's publishers (`brahma.hil.faults`)
@@ -195,7 +197,7 @@ class RigTarget:
             divisor=self.rig.controller_divisor, base_period_s=target.scenario.base_period_s,
             watchdog_periods=self.rig.watchdog_periods, policy=o.policy,
             sync_wait_s=o.sync_wait_s, first_command_s=o.first_command_s,
-            lateness=self.lateness)
+            lateness=self.lateness, max_lag_s=o.max_lag_s)
         self.rc.log_event = self._log_event
         return self.rc  # type: ignore[return-value]
 
@@ -389,6 +391,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="after the watchdog fired: 0 V until commands return (default: stop)")
     p.add_argument("--sync-wait-s", type=float, default=0.0)
     p.add_argument("--first-command-s", type=float, default=2.0)
+    p.add_argument("--max-lag-ms", type=float, default=100.0,
+                   help="past this lag behind real time: 0 V, then stop (or, --degrade, until "
+                   "caught up); 0: no guard (default 100)")
     p.add_argument("--device-mode", default="free")
     p.add_argument("--stale-after", type=int, default=50)
     p.add_argument("--no-rt", action="store_true")
@@ -425,6 +430,7 @@ def build(args: argparse.Namespace) -> RigTarget:
                                sync_wait_s=args.sync_wait_s, device_mode=args.device_mode,
                                stale_after=args.stale_after,
                                first_command_s=args.first_command_s,
+                               max_lag_s=args.max_lag_ms * 1e-3,
                                ready_timeout_s=args.ready_timeout_s,
                                link_priority=args.link_priority, inject=args.inject,
                                target=topt)

@@ -142,6 +142,13 @@ def _figures(a: RunAnalysis) -> list[tuple[str, str]]:
 
 # ----------------------------------------------------------------------------- tables
 
+def _lag_text(lag: dict[str, Any] | None) -> str:
+    if not lag:
+        return ""
+    return (f"; largest lag behind real time {lag['max_seen_ms']:.1f} ms (guard at "
+            f"{lag['max_lag_ms']:g} ms, tripped {lag['events']} times)")
+
+
 def _table(headers: list[str], rows: list[list[Any]]) -> str:
     head = "".join(f"<th>{html.escape(str(h))}</th>" for h in headers)
     body = "".join("<tr>" + "".join(f"<td>{html.escape(_fmt(v))}</td>" for v in r) + "</tr>"
@@ -234,11 +241,12 @@ def write_report(run_dir: Path, analysis: RunAnalysis, facts: dict[str, Any]) ->
     if remote.get("command_delay_ticks"):
         parts.append("<p>Ticks from a sensor frame to its command on the DAC pins (ticks: "
                      f"commands): {html.escape(str(remote['command_delay_ticks']))}; late "
-                     f"(catch-up) target ticks: {remote.get('late_ticks')}</p>")
+                     f"(catch-up) target ticks: {remote.get('late_ticks')}"
+                     f"{_lag_text(remote.get('lag'))}</p>")
     ev_rows = [[e.get("source", ""), e.get("event"), e.get("tick"), e.get("applied_tick"),
                 e.get("command_tick"), e.get("text") or e.get("action") or e.get("outputs")]
                for e in a.events]
-    parts.append("<h2>Watchdog and E-stop events</h2>" + (_table(
+    parts.append("<h2>Watchdog, lag and E-stop events</h2>" + (_table(
         ["source", "event", "tick", "last command applied at", "its tick", "what"], ev_rows)
         if ev_rows else "<p>none</p>"))
     if a.controller:

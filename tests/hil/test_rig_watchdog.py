@@ -21,6 +21,8 @@ from brahma.hil.remote_io import (
     SENSORS_TOPIC,
     ZERO_CODE,
     CommandWatchdog,
+    LagGuard,
+    RealtimeLostError,
     RemoteController,
     RigBoardSet,
     TickLateness,
@@ -165,7 +167,7 @@ class FakeLink:
         return Msg(body, tick, len(self.sent), 0)
 
 
-def make(policy="stop", first_command_s=1.0):
+def make(policy="stop", first_command_s=1.0, lateness=None, max_lag_s=0.1):
     link = FakeLink()
     encoder = EncoderModel(500, 4, 19.0)
     boards = RigBoardSet(M, encoder)
@@ -183,7 +185,8 @@ def make(policy="stop", first_command_s=1.0):
 
     rc = RemoteController(link, boards, params, taps, encoder, add_tap, controller_node=2,
                           divisor=D, base_period_s=1e-3, watchdog_periods=W, policy=policy,
-                          first_command_s=first_command_s)
+                          first_command_s=first_command_s, lateness=lateness,
+                          max_lag_s=max_lag_s)
     return rc, link, boards, taps, params
 
 
@@ -288,3 +291,90 @@ def test_a_command_of_the_wrong_size_is_not_applied():
     link.inboxes["ctl/dac"].q.append(Msg(DacOut((3000,) * (M + 1)), 0))
     rc.hook(1)
     assert rc.counts["bad_commands"] == 1 and np.all(boards.dac_codes() == ZERO_CODE)
+
+
+# ----------------------------------------------------------------------------- lag guard
+
+def test_lag_guard_thresholds():
+    g = LagGuard(0.1)
+    assert [g.check(round(x * 1e6)) for x in (5, 99, 101, 120, 51, 50, 99, 101)] == \
+        [None, None, "lag", None, None, "lag_end", None, "lag"]
+    assert g.max_seen_ns == 120_000_000
+    off = LagGuard(0)
+    assert off.check(10**12) is None and off.max_seen_ns == 10**12
+    for bad in (-1, float("nan"), float("inf")):
+        with pytest.raises(ConfigError, match="max lag"):
+            LagGuard(bad)
+
+
+def test_lateness_reports_the_lag(monkeypatch):
+    clock = [0]
+    monkeypatch.setattr("brahma.hil.remote_io.now_ns", lambda: clock[0])
+    late = TickLateness(1e-3)
+    for k in range(10):
+        clock[0] = k * 1_000_000 + 200_000 * (k % 2)  # jitter under a period: on time
+        assert late(k) is False
+    clock[0] = 10 * 1_000_000 + 35_000_000  # tick 10, 35 ms behind its release
+    assert late(10) is True and late.lag_ns == 35_000_000
+
+
+class StandInLateness:
+    """The lag the target's ticks run at, as the test sets it."""
+
+    realtime = True
+    late_ticks = 0
+
+    def __init__(self) -> None:
+        self.lag_ns = 0
+
+    def __call__(self, tick: int) -> bool:
+        return self.lag_ns > 1_000_000
+
+
+def test_degrade_policy_holds_0v_while_the_target_lags_and_resumes_when_caught_up():
+    lag = StandInLateness()
+    rc, link, boards, taps, _ = make("degrade", lateness=lag)
+    for t in range(0, 20):
+        tick(rc, link, t, answer=True)
+    assert np.all(boards.dac_codes() == 3000)
+    lag.lag_ns = 150_000_000  # catching up, commands still coming: the watchdog is fed
+    for t in range(20, 40):
+        tick(rc, link, t, answer=True)
+        assert np.all(boards.dac_codes() == ZERO_CODE), t
+        if t == 30:
+            lag.lag_ns = 60_000_000  # better, not yet within half of the 100 ms
+    assert not rc.watchdog.tripped
+    lag.lag_ns = 20_000_000
+    for t in range(40, 50):
+        tick(rc, link, t, answer=True, codes=2500)
+    assert np.all(boards.dac_codes() == 2500)
+    assert [(e["event"], e["tick"]) for e in rc.events] == [("lag", 20), ("lag_end", 40)]
+    assert rc.events[0]["lag_ms"] == 150.0 and "real time lost" in rc.events[0]["text"]
+    hold = taps["safe_hold"].read_since(0)
+    assert hold.values[(hold.ticks >= 20) & (hold.ticks < 40)].min() == 1
+    assert hold.values[(hold.ticks < 20) | (hold.ticks > 40)].max() == 0
+    codes = [b.code for topic, b, _ in link.sent if topic == "target/status"]
+    assert codes == [4, 5]  # WatchdogCode.LAG, LAG_END
+    summary = rc.summary()["lag"]
+    assert summary == {"max_lag_ms": 100.0, "max_seen_ms": 150.0, "events": 1}
+
+
+def test_stop_policy_ends_the_run_at_0v_when_the_target_lags():
+    lag = StandInLateness()
+    rc, link, boards, _, _ = make("stop", lateness=lag)
+    for t in range(0, 20):
+        tick(rc, link, t, answer=True)
+    lag.lag_ns = 101_000_000
+    with pytest.raises(RealtimeLostError, match=r"101\.0 ms behind its release"):
+        tick(rc, link, 20, answer=True)
+    assert np.all(boards.dac_codes() == ZERO_CODE)
+
+
+def test_no_guard_when_not_in_real_time():
+    lag = StandInLateness()
+    lag.realtime = False
+    rc, link, boards, _, _ = make("stop", lateness=lag)
+    lag.lag_ns = 10**9
+    for t in range(0, 20):
+        tick(rc, link, t, answer=True)
+    assert np.all(boards.dac_codes() == 3000) and rc.events == []

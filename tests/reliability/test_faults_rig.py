@@ -8,6 +8,10 @@ real time passed, if the target runs late), drives every output to 0 V and holds
 until the new node's commands come (RESUMED). Ticks the target ran late (catching up after an
 overrun: no command could have come for them) do not count towards the 8; they are reported.
 
+Target paused (SIGSTOP, 0.3 s: a stall of the machine): when it runs again it is 300 ms behind
+real time, past the 100 ms max lag: its outputs go to 0 V at the first tick after the stall
+("lag") and follow the commands again once it is back within 50 ms ("lag_end"); the run goes on.
+
 Device node killed (hybrid rig, degrade policy so that a late command does not end the run
 first): the target's counter read of the device channel finds no new sample for stale_after
 (50) on-time reads, the run faults and ends with every output at 0 V."""
@@ -21,7 +25,7 @@ import numpy as np
 import pytest
 from reliability_rig import EXT_TOKEN
 
-from brahma.hil.faults import kill
+from brahma.hil.faults import kill, paused
 from brahma.hil.launcher import Launcher, LaunchOptions, NodeProcess, plan_rig
 from brahma.hil.remote_io import REMOTE_TAPS
 from brahma.hil.rig import load_rig
@@ -115,6 +119,41 @@ def test_a_killed_controller_node_trips_the_watchdog_within_2_periods_to_0_volts
            data_lost="commands of the dead node",
            state=f"0 V, then RESUMED ({n} of {n}); {extra} more trips from late commands "
                  "(load while a new node starts), each also 0 V then RESUMED", n=n)
+
+
+def test_a_stalled_target_holds_0_volts_until_it_is_back_in_real_time(classical, record):
+    plan, rig, _ = classical
+    client = rig.connect_client()
+    with client.stream(["safe_hold"], sample_hz=250) as s:
+        held_values(s, lambda v: v == 0.0)
+        time.sleep(0.5)
+        with paused(rig.nodes["target"].proc):
+            time.sleep(0.3)
+        held_values(s, lambda v: v == 1.0)
+        held_values(s, lambda v: v == 0.0)  # caught up: the outputs follow the commands
+        time.sleep(0.5)
+    client.stop()
+    rig.supervise(deadline_s=30)
+    log = read_log(plan.run_dir / "target.mcap")
+    events = [e for e in log.timing if e.get("source") == "watchdog"]
+    lags = [e for e in events if e["event"] == "lag"]
+    ends = [e for e in events if e["event"] == "lag_end"]
+    assert len(lags) >= 1 and len(ends) == len(lags), events
+    lag = max(lags, key=lambda e: e["lag_ms"])  # the stall's (a loaded machine may add more)
+    assert lag["lag_ms"] >= 200, lag  # 0.3 s stopped, less what the pause took to land
+    end = min(e["tick"] for e in ends if e["tick"] > lag["tick"])
+    v, hold = log.signals["voltage"], log.signals["safe_hold"]
+    held = (v.ticks >= lag["tick"]) & (v.ticks < end)
+    assert held.sum() == end - lag["tick"] and np.all(v.values[held] == 0.0)
+    assert np.all(hold.values[(hold.ticks >= lag["tick"]) & (hold.ticks < end)] == 1.0)
+    after = v.ticks >= end + 2 * DIVISOR  # the commands act again
+    assert np.any(v.values[after] != 0.0)
+    record("fault", "target stalled 0.3 s (SIGSTOP) in a running classical rig (degrade)",
+           expected="past the 100 ms max lag behind real time: every output 0 V from the first "
+                    "tick after the stall until the target is back within 50 ms",
+           detection=f"at the first tick after the stall, {lag['lag_ms']:.0f} ms behind",
+           data_lost="none (the ticks are caught up, at 0 V)",
+           state=f"0 V for {end - lag['tick']} ticks, then the commands again", n=1)
 
 
 def test_a_killed_device_node_faults_the_run_to_0_volts(tmp_path, record):
