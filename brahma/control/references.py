@@ -26,6 +26,8 @@ class Motion(NamedTuple):
     acceleration: np.ndarray
 
 
+EDGE_TOL = 1e-9  # of a period: a pulse edge this close to a sample falls on it
+
 def _outer(profile: np.ndarray, amplitude) -> np.ndarray:
     a = np.asarray(amplitude, dtype=float)
     return np.multiply.outer(profile, a) if a.ndim else profile * float(a)
@@ -49,8 +51,11 @@ def pulse(t, amplitude, period: float, duty: float = 0.5, t0: float = 0.0) -> np
     if not 0.0 < duty <= 1.0:
         raise ValueError(f"duty must be a fraction in (0, 1], got {duty}")
     t = np.asarray(t, dtype=float)
-    phase = np.mod(t - t0, period)
-    on = (t >= t0) & (phase < duty * period)
+    # in periods; values within EDGE_TOL of an edge are on it, so that sampled edges (t = k Ts,
+    # rounded) switch at their own sample, not one late
+    x = (t - t0) / period
+    cycles = np.floor(x + EDGE_TOL)
+    on = (t >= t0 - EDGE_TOL * period) & (x - cycles < duty - EDGE_TOL)
     return _outer(on.astype(float), amplitude)
 
 

@@ -81,3 +81,15 @@ def test_minimum_jerk_values():
         ref.minimum_jerk(0.0, 0.0, 1.0, 0.0)
     with pytest.raises(ValueError, match="kind"):
         ref.sigmoid(0.0, 0.0, 1.0, 1.0, kind="logistic")
+
+
+@pytest.mark.parametrize("Ts, period, duty, t0", [
+    (0.004, 0.1, 0.3, 0.0), (0.001, 0.7, 0.5, 0.0), (0.004, 2.0, 0.5, 0.0),
+    (0.001, 0.3, 0.1, 0.1)])
+def test_sampled_pulse_edges_fall_on_their_own_sample(Ts, period, duty, t0):
+    """t = k Ts is rounded: mod(t, period) can land just under an edge and switch one sample
+    late (0.1 s period, 0.3 duty at 4 ms: 5338 of 200000 samples did)."""
+    k = np.arange(200_000)
+    n, on_n, k0 = round(period / Ts), round(duty * period / Ts), round(t0 / Ts)
+    expected = ((((k - k0) % n) < on_n) & (k >= k0)).astype(float)
+    np.testing.assert_array_equal(ref.pulse(k * Ts, 1.0, period, duty, t0), expected)
