@@ -16,12 +16,18 @@ RSS at warm-up end and at the end, growth (MB), least-squares slope (MB/h), PASS
 `--bound-mb`. Timing drift = wall time elapsed - ticks x base period, between the first and the
 last sample of the running target. From the run's summary.json: watchdog trips, link loss per
 direction. Exit code 1 if a node's growth exceeds the bound or the run did not complete.
-The samples go to soak.csv in the run directory (kept; its path is printed).
+The samples go to soak.csv in the run directory (kept; its path is printed), with meta.json
+(the options, the wall time, the load average, and the load clients' statistics), so that
+`--report-only RUN_DIR` prints the same report again from them. `--save FILE` also writes the
+report to FILE (docs/soak/<variant>.txt: `bench/reliability_table.py` puts those files into
+docs/reliability.md).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import json
 import os
 import subprocess
@@ -31,6 +37,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from bench_rig import cpu_seconds
@@ -249,7 +256,12 @@ def main() -> int:
     p.add_argument("--bound-mb", type=float, default=5.0, help="allowed RSS growth per node")
     p.add_argument("--no-rt", action="store_true", help="no real-time settings")
     p.add_argument("--out", type=Path, default=None, help="run directory (must not exist)")
+    p.add_argument("--save", type=Path, default=None, help="also write the report to this file")
+    p.add_argument("--report-only", type=Path, default=None, metavar="RUN_DIR",
+                   help="print the report of an earlier soak run from its soak.csv/meta.json")
     args = p.parse_args()
+    if args.report_only is not None:
+        return report_again(args.report_only, args.save)
     if args.minutes <= 0 or args.writes_per_s <= 0 or args.sample_s <= 0:
         p.error("--minutes, --writes-per-s and --sample-s must be positive")
     duration_s = args.minutes * 60
@@ -292,11 +304,68 @@ def main() -> int:
             run.terminate()
         run.wait(timeout=120)
     wall = time.monotonic() - wall0
+    names = list(pids)
+    write_csv(run_dir / "soak.csv", samples, names)
+    meta = {"minutes": args.minutes, "variant": args.variant, "writes_per_s": args.writes_per_s,
+            "sample_s": args.sample_s, "bound_mb": args.bound_mb, "warmup_s": warmup_s,
+            "base_hz": base_hz, "wall_s": wall, "loadavg": list(os.getloadavg()),
+            "date": time.strftime("%Y-%m-%d %H:%M"), "cpus": os.cpu_count(),
+            "returncode": run.returncode, "load": load_stats(workers, samples)}
+    (run_dir / "meta.json").write_text(json.dumps(meta, indent=1))
+    return report_again(run_dir, args.save)
+
+
+def load_stats(workers: list, samples: list[Sample]) -> dict[str, Any] | None:
+    """The load clients' numbers, JSON-ready (None: the steady variant)."""
+    if not workers:
+        return None
+    w, pg = workers
+    acks = np.array(w.ack_s) * 1e3 if w.ack_s else np.zeros(1)
+    running = [s for s in samples if s.state == "RUNNING"]
+    closed_at_end = bool(pg.error and running and pg.ended_at is not None
+                         and pg.ended_at > running[-1].mono)
+    return {"sent": w.sent, "acked": w.acked, "rejected": w.rejected, "timeouts": w.timeouts,
+            "errors": w.errors, "ack_ms": {"p50": float(np.percentile(acks, 50)),
+                                           "p99": float(np.percentile(acks, 99)),
+                                           "max": float(acks.max())},
+            "page": {"frames": pg.frames, "bytes": pg.nbytes, "max_gap_s": pg.max_gap_s,
+                     "error": pg.error, "closed_at_end": closed_at_end}}
+
+
+def read_csv(path: Path) -> tuple[list[Sample], list[str]]:
+    lines = path.read_text().splitlines()
+    head = lines[0].split(",")
+    names = [h[:-len("_rss_mb")] for h in head if h.endswith("_rss_mb")]
+
+    def num(v: str, kind: type = float) -> Any:
+        return None if v == "" else kind(v)
+
+    samples = []
+    for line in lines[1:]:
+        row = dict(zip(head, line.split(","), strict=True))
+        t = float(row["t_s"])
+        samples.append(Sample(t, t, {n: num(row[f"{n}_rss_mb"]) for n in names},
+                              {n: num(row[f"{n}_cpu_s"]) for n in names}, row["state"],
+                              num(row["tick"], int), num(row["overruns"], int),
+                              num(row["skipped"], int)))
+    return samples, names
+
+
+def report_again(run_dir: Path, save: Path | None) -> int:
+    """Print (and save) the report of the soak run in `run_dir`; the exit status of the run."""
+    samples, names = read_csv(run_dir / "soak.csv")
+    meta = json.loads((run_dir / "meta.json").read_text())
     summary = json.loads((run_dir / "summary.json").read_text())
-    report(args, run_dir, summary, samples, pids, workers, warmup_s, base_hz, wall)
-    names = [n for n in pids]
-    _, mem_ok = memory_rows(samples, names, warmup_s, args.bound_mb)
-    completed = summary.get("status") == "completed" and run.returncode == 0
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        report(meta, run_dir, summary, samples, names)
+    text = out.getvalue()
+    print(text, end="")
+    if save is not None:
+        save.parent.mkdir(parents=True, exist_ok=True)
+        save.write_text(text)
+    _, mem_ok = memory_rows(samples, names, meta["warmup_s"], meta["bound_mb"])
+    completed = summary.get("status") == "completed" and meta["returncode"] == 0
     return 0 if mem_ok and completed else 1
 
 
@@ -311,28 +380,28 @@ def write_csv(path: Path, samples: list[Sample], names: list[str]) -> None:
     path.write_text("\n".join(rows) + "\n")
 
 
-def report(args: argparse.Namespace, run_dir: Path, summary: dict, samples: list[Sample],
-           pids: dict[str, int], workers: list, warmup_s: float, base_hz: float,
-           wall: float) -> None:
-    names = list(pids)
-    write_csv(run_dir / "soak.csv", samples, names)
+def report(meta: dict[str, Any], run_dir: Path, summary: dict, samples: list[Sample],
+           names: list[str]) -> None:
+    minutes, warmup_s, base_hz = meta["minutes"], meta["warmup_s"], meta["base_hz"]
+    bound_mb = meta["bound_mb"]
     target = summary.get("target") or {}
     link = target.get("link") or {}
     remote = link.get("remote") or {}
     ctl = (summary.get("messages") or {}).get("controller") or link.get("controller") or {}
     # tick -1: RUNNING before the first tick (the start gate): not a point of the tick clock
     running = [s for s in samples if s.state == "RUNNING" and s.tick is not None and s.tick >= 0]
-    print(f"soak: rig classical --degrade, variant {args.variant}, {args.minutes:g} min "
-          f"({args.minutes * 60:g} s run), warm-up {warmup_s:g} s, sample every "
-          f"{args.sample_s:g} s, {len(samples)} samples ({len(running)} while running); run "
+    print(f"soak ({meta.get('date', 'date not recorded')}, {meta.get('cpus', '?')} CPUs): rig "
+          f"classical --degrade, variant {meta['variant']}, {minutes:g} min "
+          f"({minutes * 60:g} s run), warm-up {warmup_s:g} s, sample every "
+          f"{meta['sample_s']:g} s, {len(samples)} samples ({len(running)} while running); run "
           f"{summary.get('status')} after {target.get('ticks')} ticks"
           + (f" ({summary.get('fault')})" if summary.get("fault") else "")
-          + f"; wall {wall:.0f} s incl. start/stop; load average "
-          + " ".join(f"{x:.2f}" for x in os.getloadavg()))
-    print(f"\nmemory (VmRSS, MB; bound: growth <= {args.bound_mb:g} MB after the warm-up)")
+          + f"; wall {meta['wall_s']:.0f} s incl. start/stop; load average at the end "
+          + " ".join(f"{x:.2f}" for x in meta["loadavg"]))
+    print(f"\nmemory (VmRSS, MB; bound: growth <= {bound_mb:g} MB after the warm-up)")
     print(f"{'process':22}{'first':>9}{'warm-up':>10}{'end':>9}{'max':>9}{'growth':>9}"
           f"{'MB/h':>10}   verdict")
-    rows, _ = memory_rows(samples, names, warmup_s, args.bound_mb)
+    rows, _ = memory_rows(samples, names, warmup_s, bound_mb)
     print("\n".join(rows))
     print("\nCPU (user + system while running, % of one core)")
     if len(running) >= 2:
@@ -355,8 +424,12 @@ def report(args: argparse.Namespace, run_dir: Path, summary: dict, samples: list
         print("  too few status samples while running")
     trips = [e for e in (remote.get("watchdog") or {}).get("events", [])
              if e.get("kind") == "trip"]
-    print(f"  watchdog trips {len(trips)} ({len(trips) / (args.minutes * 60):.2f}/s; policy "
+    print(f"  watchdog trips {len(trips)} ({len(trips) / (minutes * 60):.2f}/s; policy "
           f"degrade); target late (catch-up) ticks {remote.get('late_ticks', '-')}")
+    lag = remote.get("lag")
+    if lag:
+        print(f"  largest lag behind real time {lag['max_seen_ms']:.1f} ms; lag guard at "
+              f"{lag['max_lag_ms']:g} ms: {lag['events']} times 0 V until caught up")
     print("\nlink (from summary.json)")
     print(f"  {'stream':34}{'received':>10}{'lost':>8}{'lost %':>9}")
     for what, s in (("target -> controller (counts)", ctl.get("target_to_controller")),
@@ -367,20 +440,20 @@ def report(args: argparse.Namespace, run_dir: Path, summary: dict, samples: list
                   f"{100 * s['lost'] / max(n, 1):>8.3f}%")
         else:
             print(f"  {what:34}{'not reported':>27}")
-    if args.variant == "load":
-        w, pg = workers
-        acks = np.array(w.ack_s) * 1e3 if w.ack_s else np.zeros(1)
-        print(f"\nload: {PARAM} writes at {args.writes_per_s:g}/s: sent {w.sent}, acked "
-              f"{w.acked}, rejected {w.rejected}, timed out {w.timeouts}; ack p50 "
-              f"{np.percentile(acks, 50):.1f} ms, p99 {np.percentile(acks, 99):.1f} ms, max "
-              f"{acks.max():.1f} ms" + (f"; first errors {w.errors}" if w.errors else ""))
-        rate = pg.frames / (args.minutes * 60)
-        if pg.error and running and pg.ended_at is not None and pg.ended_at > running[-1].mono:
+    w = meta.get("load")
+    if w is not None:
+        acks, pg = w["ack_ms"], w["page"]
+        print(f"\nload: {PARAM} writes at {meta['writes_per_s']:g}/s: sent {w['sent']}, acked "
+              f"{w['acked']}, rejected {w['rejected']}, timed out {w['timeouts']}; ack p50 "
+              f"{acks['p50']:.1f} ms, p99 {acks['p99']:.1f} ms, max {acks['max']:.1f} ms"
+              + (f"; first errors {w['errors']}" if w["errors"] else ""))
+        rate = pg["frames"] / (minutes * 60)
+        if pg["closed_at_end"]:
             end = "closed by the dashboard after the last running sample (the run's end)"
         else:
-            end = f"ERROR while running: {pg.error}" if pg.error else "open to the end"
-        print(f"      dashboard page: {pg.frames} data frames ({rate:.1f}/s), "
-              f"{pg.nbytes / 1e6:.1f} MB, longest gap {pg.max_gap_s * 1e3:.0f} ms; {end}")
+            end = f"ERROR while running: {pg['error']}" if pg["error"] else "open to the end"
+        print(f"      dashboard page: {pg['frames']} data frames ({rate:.1f}/s), "
+              f"{pg['bytes'] / 1e6:.1f} MB, longest gap {pg['max_gap_s'] * 1e3:.0f} ms; {end}")
     print(f"\nrun directory: {run_dir} (soak.csv: the samples)")
 
 

@@ -29,6 +29,7 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
 DOC = ROOT / "docs" / "reliability.md"
+SOAK_DIR = ROOT / "docs" / "soak"  # bench/bench_soak.py --save docs/soak/<variant>.txt
 GROUPS = ("fault", "bad input", "access", "load", "fuzz")
 GROUP_TITLES = {"fault": "Faults", "bad input": "Bad input", "access": "Access control",
                 "load": "Load", "fuzz": "Fuzzing"}
@@ -165,6 +166,7 @@ def render(rows: list[dict], outcomes: dict[str, dict], summary: str, full: bool
                 f"{cell(r['data_lost'])} | {cell(r['state'])} | {r.get('n', 1)} | "
                 f"{r['result']} |" for r in by_group[g]]
         out.append("")
+    out += soak_section(SOAK_DIR)
     gaps = sorted((o for o in outcomes.values() if o["outcome"] == "xfail"),
                   key=lambda o: o["reason"])
     if gaps:
@@ -182,6 +184,21 @@ def render(rows: list[dict], outcomes: dict[str, dict], summary: str, full: bool
         out += ["## Failed", "", *[f"- `{o['test']}`: {o.get('why', '')}" for o in failed], ""]
     out += [INJECT_DOC]
     return "\n".join(out)
+
+
+def soak_section(folder: Path) -> list[str]:
+    """The soak reports (30 min each, not rerun here) as `bench/bench_soak.py` printed them."""
+    reports = sorted(folder.glob("*.txt"))
+    if not reports:
+        return []
+    out = ["## Soak", "",
+           "The classical rig for a long run (`bench/bench_soak.py`; bound: no node's memory "
+           "grows more than 5 MB after the warm-up). Not rerun by this script: each report is "
+           "the file `bench/bench_soak.py --minutes 30 [--variant load] --save "
+           "docs/soak/<variant>.txt` wrote (its first line has the date and the machine).", ""]
+    for f in reports:
+        out += [f"### {f.stem}", "", "```", f.read_text().rstrip(), "```", ""]
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
