@@ -37,7 +37,7 @@ HEADINGS = {
     "H1": "## H1: motor model in real time (Fig. 5.7-5.10)",
     "H2": "## H2: simulated and physical motor, simultaneously (Fig. 5.13-5.19)",
     "H3_H4": "## H3 and H4: classical and hybrid HIL of one finger (Fig. 5.21-5.27)",
-    "rig": "### H3 on the rig's processes (`brahma run`): the controller on its own node",
+    "rig": "### H3 and H4 on the rig's processes (`brahma run`): controller node, device node",
 }
 
 
@@ -321,7 +321,9 @@ def rig(out: ExperimentOutput, m: dict[str, Any]) -> None:
     out.text(
         "The same finger on the rig as processes: the controller on its own controller node "
         "(the thesis's control hardware), each `brahma run` with the bundled classical rig "
-        "reduced to finger IV. The rig's target plays the target's own "
+        "reduced to finger IV; then the hybrid rig, where θ5's actuator is also a device node "
+        "(the stand-in for the physical motor, with its own clock in real time). The rig's "
+        "target plays the target's own "
         f"references, so the reference here is its half-wave sine ({r['omega']} rad/s from "
         f"t = {r['t0']} s, amplitudes {r['amplitude']} rad), and the comparison is with the "
         "in-process classical run in the synchronous scheduling for that reference.")
@@ -334,7 +336,8 @@ def rig(out: ExperimentOutput, m: dict[str, Any]) -> None:
                      _f(x["max_abs_difference_rad"])])
     out.table(["rig run", "options", "exit", "watchdog events", "ticks compared",
                "lag θ3 (ms)", "lag θ4", "lag θ5", "lag θ6", "max |Δθ| (rad)"], rows)
-    lock = next((x for x in m["runs"].values() if "--afap" in x["options"]), None)
+    lock = next((x for x in m["runs"].values()
+                 if "--afap" in x["options"] and x["rig"] == "classical"), None)
     if lock is not None and lock["max_abs_difference_rad"] is not None:
         same = lock["max_abs_difference_rad"] == 0.0
         out.text(("In lockstep with the controller node the rig reproduces the in-process run "
@@ -345,6 +348,16 @@ def rig(out: ExperimentOutput, m: dict[str, Any]) -> None:
                  + "In real time a command acts from the tick after it arrives, as a separate "
                  "board's would: a delay inside the servo loop, which moves the responses by "
                  "the lags in the table.")
+    hyb = next((x for x in m["runs"].values()
+                if "--afap" in x["options"] and x["rig"] == "hybrid"), None)
+    if hyb is not None and hyb["lag_ms"]:
+        lag = hyb["lag_ms"]
+        out.text(f"With θ5's actuator on the device node, in lockstep (no scheduling effect: "
+                 f"one synchronous loop), θ5 lags the in-process run by "
+                 f"{_f(lag.get('theta5'))} ms and θ4 by {_f(lag.get('theta4'))} ms, up to "
+                 f"{hyb['max_abs_difference_rad']:.3g} rad apart: what the device's own "
+                 "differences (friction, backlash, its unit's parameters, quantization) do. "
+                 "In real time the device's own clock and the link add to it.")
     for label, x in m["runs"].items():
         if x.get("failed_attempts"):
             out.text(f"The rig run \"{label}\" was made again after attempts that did not "
@@ -413,7 +426,8 @@ def limits(out: ExperimentOutput) -> None:
         "comparison is with its qualitative statements only.\n"
         "- The main H3/H4 runs keep the controller in the target process (the thesis's target "
         "ran plant and controller on one board too). The rig runs (`brahma run`) put it on its "
-        "own node but play the target's half-wave sine, not the test signals; the rig's own "
-        "hybrid configuration (controller node and device node as processes) is not run here: "
-        "on this 2-core machine it tripped its watchdog and stale-stream checks.")
+        "own node (and, hybrid, θ5's device) but play the target's half-wave sine, not the test "
+        "signals. On this 2-core machine a real-time rig run can trip its watchdog, its "
+        "stale-stream check or its lag guard when other work loads it; such runs are made "
+        "again and reported.")
 

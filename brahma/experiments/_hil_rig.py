@@ -1,10 +1,12 @@
-"""H3 on the rig as processes (`brahma run`, `brahma.hil.launcher`): the controller on its own
-controller node ("control hardware", classical rig, Fig. 5.1), for finger IV, in lockstep and
-in real time. Each run is a `brahma run` subprocess with a rig file derived from the bundled
-one (fingers = ["IV"]); its target log gives the joint angles, compared with this chapter's
-in-process classical run in the synchronous scheduling for the same reference. (`rig_file`
-also derives the hybrid rig; its runs are not part of the chapter: on this 2-core machine
-they tripped the rig's watchdog and stale-stream checks.)
+"""H3 and H4 on the rig as processes (`brahma run`, `brahma.hil.launcher`): the controller on
+its own controller node ("control hardware", classical rig, Fig. 5.1), and with θ5's actuator
+on a device node as well (hybrid rig, Fig. 5.24), for finger IV, in lockstep and in real time.
+Each run is a `brahma run` subprocess with a rig file derived from the bundled one (fingers =
+["IV"]); its target log gives the joint angles, compared with this chapter's in-process
+classical run in the synchronous scheduling for the same reference. The real-time runs use the
+degrade policy: a watchdog trip or the lag guard holds 0 V until the commands act again, and
+the events are counted. A run that still faulted (a stale device stream) is made again, up to
+twice, and every attempt's outcome is reported.
 
 The rig's target plays the target's own references (`brahma.hil.scenario`), not the chapter's
 test signals, so these runs use its half-wave sine (`RIG_REFERENCE`) on every joint.
@@ -59,7 +61,10 @@ class RigRun:
 
 RIG_RUNS = (
     RigRun("controller node, lockstep (as fast as possible)", "classical", ("--afap",)),
-    RigRun("controller node, real time", "classical", ()),
+    RigRun("controller node, real time", "classical", ("--degrade",)),
+    RigRun("controller node + θ5 device node, lockstep (as fast as possible)", "hybrid",
+           ("--afap", "--device-mode", "lockstep")),
+    RigRun("controller node + θ5 device node, real time", "hybrid", ("--degrade",)),
 )
 
 
@@ -154,12 +159,12 @@ def rig_section(out: ExperimentOutput, hand: HandModel, window_s: float) -> dict
     results: dict[str, Any] = {}
     traces: dict[str, np.ndarray] = {}
     for run in RIG_RUNS:
-        progress(f"H3 on the rig: {run.label} (brahma run, {run.rig} rig, finger IV)")
+        progress(f"H3/H4 on the rig: {run.label} (brahma run, {run.rig} rig, finger IV)")
         failed: list[str] = []
         res = run_rig(run, window_s)
         while res["exit_code"] != 0 and "--afap" not in run.args and len(failed) < 2:
             failed.append(res["outcome"])  # a real-time run the loaded machine upset: again
-            progress(f"H3 on the rig: {run.label}: {res['outcome']}; made again")
+            progress(f"H3/H4 on the rig: {run.label}: {res['outcome']}; made again")
             res = run_rig(run, window_s)
         traces[run.label] = res["q"]
         results[run.label] = {"rig": run.rig, "options": list(run.args),
@@ -171,9 +176,9 @@ def rig_section(out: ExperimentOutput, hand: HandModel, window_s: float) -> dict
         out.csv(f"h34_rig_{slug(run.label)}",
                 {"t_s": t, **{f"q_{n}_rad": res["q"][:, j] for j, n in enumerate(JOINTS)}})
     out.figure(plots.rig_figure(t, base, traces, reference_grid(window_s)), "h34_rig",
-               "H3 on the rig (brahma run, finger IV, half-wave sine reference): θ4 and θ5 of "
-               "each rig run against the in-process classical run; right, a zoom on θ5's first "
-               "rise")
+               "H3 and H4 on the rig (brahma run, finger IV, half-wave sine reference): θ4 and "
+               "θ5 of each rig run against the in-process classical run; right, a zoom on θ5's "
+               "first rise")
     return {"reference": {k: (list(v) if isinstance(v, tuple) else v)
                           for k, v in RIG_REFERENCE.items()},
             "window_s": window_s, "runs": results}
