@@ -11,6 +11,7 @@ import ctypes
 import ctypes.util
 import gc
 import os
+import sys
 from dataclasses import dataclass, field
 
 _MCL_CURRENT = 1
@@ -256,3 +257,17 @@ def restore_process(restore: ProcessRestore) -> None:
         libc = load_libc()
         if libc is not None:
             libc.munlockall()
+
+
+def apply_node_rt(priority: int, who: str) -> ThreadRestore:
+    """A node process's real-time settings: SCHED_FIFO `priority` for the calling thread (the
+    threads it starts from now on, the link's included, inherit it), mlockall and the collector
+    frozen; one line on stderr says what took effect. Returns the thread's restore record."""
+    settings = RtSettings(fifo_priority=priority)
+    lock, freeze, _ = apply_process(settings)
+    thread_rt, restore = apply_thread(settings, priority)
+    print(f"{who}: real-time settings: SCHED_FIFO {priority} "
+          f"{'ok' if thread_rt.sched_fifo.ok else 'FAILED'} ({thread_rt.sched_fifo.detail}); "
+          f"mlockall {'ok' if lock.ok else 'FAILED'}; gc freeze "
+          f"{'ok' if freeze.ok else 'FAILED'}", file=sys.stderr, flush=True)
+    return restore

@@ -73,8 +73,7 @@ def run(args: argparse.Namespace) -> int:
     from brahma.hil.target_params import default_values, param_specs
     from brahma.io.encoder import EncoderModel
     from brahma.model.params import load_hand
-    from brahma.rt import RtSettings
-    from brahma.rt.rtsetup import apply_process, apply_thread, restore_thread
+    from brahma.rt.rtsetup import apply_node_rt, restore_thread
 
     if not args.listen and not args.connect:
         raise UsageError("give at least one --listen or --connect endpoint")
@@ -99,13 +98,7 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(str(e)) from None
     restore = None
     if not args.no_rt:  # the link's threads, made while this one is SCHED_FIFO, inherit it
-        settings = RtSettings(fifo_priority=args.fifo_priority)
-        lock, freeze, _ = apply_process(settings)
-        thread_rt, restore = apply_thread(settings, args.fifo_priority)
-        print(f"brahma controller: real-time settings: SCHED_FIFO "
-              f"{'ok' if thread_rt.sched_fifo.ok else 'FAILED'} ({thread_rt.sched_fifo.detail}); "
-              f"mlockall {'ok' if lock.ok else 'FAILED'}; gc freeze "
-              f"{'ok' if freeze.ok else 'FAILED'}", file=sys.stderr, flush=True)
+        restore = apply_node_rt(args.fifo_priority, "brahma controller")
     sys.setswitchinterval(0.0005)
     link = open_link(args.node_id, inject=args.inject, node_name=args.node_name, rig=rig.name,
                      listen=list(args.listen), connect=list(args.connect))
