@@ -1,28 +1,42 @@
-"""The device node: a separate process that plays one physical Maxon motor with its encoder on
+"""The device node: a separate process that plays physical Maxon motors with their encoders on
 the rig's network (spec §0 hybrid HIL, §7 H2/H4; thesis Fig. 5.24-5.26). The target reaches it
 through `brahma.io.device_board` (the same board ABCs as a real IP220 / IP-Quadrature); the
 protocol (topics, sync frames, status codes) is described there.
 
+A node serves one channel (one motor) or several, like a multi-axis drive: one box, one clock,
+one link and one node id, with one motor model and state per channel (its own unit draw and
+noise, its own load). Each channel K keeps its own topics (device/K/sensors, heartbeat,
+status) and messages, exactly those of a single-channel node, so the target cannot tell one
+4-axis node from four 1-axis nodes. Shared by every channel: the DAC frame (one subscription;
+channel K drives its motor from code K), the loop and its clock, the amplifier watchdog, and
+the commands.
+
 Two modes:
-- "free": the motor runs on the node's own clock, a periodic loop at `period_s` with absolute
+- "free": the motors run on the node's own clock, a periodic loop at `period_s` with absolute
   deadlines (`brahma.rt.timing`: CLOCK_MONOTONIC on Linux), not synchronized to the target.
-  Each tick k it advances the model to t0 + k*period with the voltage latched before (zero-order
-  hold), publishes the count, then takes the newest DAC frame. Late ticks are skipped and the
-  model advances over the real elapsed time, as a physical motor would. Its watchdog: no DAC
-  frame for `watchdog_s` disables the amplifier (0 V at the armature), as an amplifier's enable
-  line would; the next frame re-enables it. Before the first frame the amplifier is disabled.
+  Each tick k it advances every model to t0 + k*period with the voltage latched before
+  (zero-order hold), publishes every channel's count, then takes the newest DAC frame. Late
+  ticks are skipped and the models advance over the real elapsed time, as physical motors
+  would. Its watchdog: no DAC frame for `watchdog_s` disables every amplifier (0 V at the
+  armatures), as a drive's enable line would; the next frame re-enables them. Before the
+  first frame the amplifiers are disabled.
 - "lockstep" (H2: one controller drives the simulated and the device motor in step): each DAC
-  frame advances the model by exactly one period and is answered by one SensorsIn with the
-  frame's tick: the count at the end of that period. Sync frames (negative tick) are answered
-  with the current reading, without advancing.
+  frame advances every model by exactly one period and is answered by one SensorsIn per
+  channel (a reply set) with the frame's tick: the count at the end of that period. Sync
+  frames (negative tick) are answered with the current readings, without advancing.
 
 Every message carries FLAG_SIMULATED: the node is a stand-in, and its data says so (a node
-reading a real motor would not set it). Both modes publish a heartbeat every `heartbeat_s`
-(READY, RUNNING while the amplifier is enabled, ESTOP, FAULT) and Status reports
-(`DeviceCode`; a status's tick is that of the last sample sent before it). Commands: STOP ends
-the run (exit 0; a JSON summary on stdout), ESTOP disables the amplifier until RESET, RESET puts
-the motor back at rest at count 0, START is accepted and ignored. With `idle_timeout_s` > 0, a
-node that received no DAC frame and no command for that long exits 3, so no orphan stays behind.
+reading a real motor would not set it). Both modes publish a heartbeat per channel every
+`heartbeat_s` (READY, RUNNING while that channel's amplifier is enabled, ESTOP, FAULT) and
+Status reports (`DeviceCode`; a status's tick is that of the last sample sent before it); an
+event of the node (watchdog, overrun, E-stop, reset) is reported on every channel's status.
+Commands: STOP ends the run (exit 0; a JSON summary on stdout), ESTOP disables every amplifier
+until RESET, RESET puts every motor back at rest at count 0, START is accepted and ignored.
+A model fault (a channel's state no longer finite) disables every channel until RESET, as a
+real drive disables all its axes on a fault, and is reported (MODEL_FAULT) on every channel's
+status, naming the channel that faulted. A DAC frame without a channel's code disables that
+channel only (its analog input is not driven). With `idle_timeout_s` > 0, a node that received
+no DAC frame and no command for that long exits 3, so no orphan stays behind.
 """
 
 from __future__ import annotations
@@ -34,12 +48,15 @@ import signal
 import sys
 import threading
 import time
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 from typing import Any, TextIO
+
+import zenoh
 
 from brahma.errors import ConfigError
 from brahma.hil import device_model as dm
-from brahma.hil.link import Link
+from brahma.hil.link import Link, LinkConfig
 from brahma.hil.schema import (
     Command,
     CommandCode,
@@ -72,8 +89,11 @@ _OVERRUN_REPORT_NS = 1_000_000_000  # at most one overrun status per second
 
 @dataclass(frozen=True)
 class NodeConfig:
+    """`channels`: the device channels the node serves (one int, or a tuple of distinct ones):
+    each channel's code in the DAC frame (0..15) and its topics."""
+
     node_id: int
-    channel: int  # the device channel: its code in the DAC frame (0..15) and its topics
+    channels: tuple[int, ...]
     rig: str = "default"
     listen: tuple[str, ...] = ()
     connect: tuple[str, ...] = ()
@@ -86,8 +106,19 @@ class NodeConfig:
 
     def __post_init__(self) -> None:
         n = DacBoard.n_channels
-        if not isinstance(self.channel, int) or not 0 <= self.channel < n:
-            raise ConfigError(f"channel {self.channel!r}: expected a DAC channel 0..{n - 1}")
+        channels = self.channels
+        if isinstance(channels, int) and not isinstance(channels, bool):
+            channels = (channels,)
+        if not isinstance(channels, tuple | list) or not channels:
+            raise ConfigError(f"channels {self.channels!r}: expected a DAC channel 0..{n - 1} "
+                              "or a tuple of them")
+        for k in channels:
+            if isinstance(k, bool) or not isinstance(k, int) or not 0 <= k < n:
+                raise ConfigError(f"channel {k!r}: expected a DAC channel 0..{n - 1}")
+        twice = sorted({k for k in channels if channels.count(k) > 1})
+        if twice:
+            raise ConfigError(f"channel(s) {twice} given twice: a node serves each channel once")
+        object.__setattr__(self, "channels", tuple(channels))
         if self.mode not in MODES:
             raise ConfigError(f"mode {self.mode!r}: expected one of {MODES}")
         if not (math.isfinite(self.period_s) and 1e-4 <= self.period_s <= 0.1):
@@ -101,80 +132,187 @@ class NodeConfig:
                               f"{self.spin_s!r} in 0..period_s")
 
 
-class DeviceNode:
-    """One device on the link. `run` blocks until STOP, `stop` or the idle timeout."""
+@dataclass(frozen=True)
+class DriveLinkConfig(LinkConfig):
+    """The link of a node serving `channels` channels: it sends their messages back to back
+    (every tick, one SensorsIn per channel on the real-time priority; every heartbeat period,
+    one Heartbeat per channel). Zenoh's send queue holds 2 batches per priority by default and
+    an express message is a batch of its own; with drop-on-congestion a message that finds the
+    queue full for 1 ms is dropped, so the 3rd and 4th of a burst were lost now and then
+    (measured: 1-2 % of channels 2 and 3's counts in a 4-channel lockstep run, each costing the
+    target a sync timeout). Queues of 2 batches per channel (Zenoh allows at most 16) hold a
+    burst; one channel keeps Zenoh's defaults."""
 
-    def __init__(self, model: dm.DeviceModel, state: dm.DeviceState, config: NodeConfig,
+    channels: int = 1
+
+    def zenoh_config(self) -> zenoh.Config:
+        cfg = super().zenoh_config()
+        if self.channels > 1:
+            size = str(min(16, 2 * self.channels))
+            for priority in ("real_time", "data"):
+                cfg.insert_json5(f"transport/link/tx/queue/size/{priority}", size)
+        return cfg
+
+
+@dataclass(eq=False)
+class Axis:
+    """One channel of a node: its code in the DAC frame and its topics, its motor model and
+    state, and its last sensor reading (counts, ADC code). Compared by identity."""
+
+    channel: int
+    model: dm.DeviceModel
+    state: dm.DeviceState
+    reading: tuple[int, int] = (0, 0)
+    bad_frame_reported: bool = False
+    sensors_topic: str = field(init=False)
+    status_topic: str = field(init=False)
+    heartbeat_topic: str = field(init=False)
+
+    def __post_init__(self) -> None:
+        k = self.channel
+        self.sensors_topic, self.status_topic = sensors_topic(k), status_topic(k)
+        self.heartbeat_topic = heartbeat_topic(k)
+
+    def describe(self) -> str:
+        return f"channel {self.channel}: unit {self.model.unit}, load {self.model.load.name}"
+
+
+def _per_channel(value: Any, kind: type, what: str, n: int) -> list[Any]:
+    """`value` as a list of n items of `kind`: itself if it is one (n must be 1)."""
+    items = [value] if isinstance(value, kind) else value
+    if not isinstance(items, Sequence) or len(items) != n \
+            or not all(isinstance(v, kind) for v in items):
+        got = f"{len(items)} item(s)" if isinstance(items, Sequence) else repr(value)
+        raise ConfigError(f"{what}: expected one {kind.__name__} per channel ({n}), got {got}")
+    return list(items)
+
+
+class DeviceNode:
+    """The device(s) of one node on the link. `run` blocks until STOP, `stop` or the idle
+    timeout. `model` and `state`: one per channel of `config.channels`, in that order (for a
+    single channel, the model and the state themselves)."""
+
+    def __init__(self, model: dm.DeviceModel | Sequence[dm.DeviceModel],
+                 state: dm.DeviceState | Sequence[dm.DeviceState], config: NodeConfig,
                  link: Link | None = None) -> None:
-        self.model, self.state, self.config = model, state, config
+        n = len(config.channels)
+        models = _per_channel(model, dm.DeviceModel, "model", n)
+        states = _per_channel(state, dm.DeviceState, "state", n)
+        self.axes = tuple(Axis(k, m, s) for k, m, s in zip(config.channels, models, states,
+                                                            strict=True))
+        self.config = config
         self._owns_link = link is None
-        self.link = link or Link.open(config.node_id, rig=config.rig, listen=config.listen,
-                                      connect=config.connect, simulated=True)
-        k = config.channel
+        self.link = link or Link(DriveLinkConfig(config.node_id, config.rig, config.listen,
+                                                 config.connect, simulated=True,
+                                                 channels=n))
         self._dac = self.link.subscribe(DAC_TOPIC, DacOut, queue_size=1024)
         self._commands = self.link.subscribe(COMMAND_TOPIC, Command)
-        self._sensors_topic, self._status_topic = sensors_topic(k), status_topic(k)
-        self._heartbeat_topic = heartbeat_topic(k)
         self.recorder = TimingRecorder(1 << 16)
         self.counts = {"ticks": 0, "frames": 0, "sync_frames": 0, "replies": 0, "bad_frames": 0,
                        "watchdog_trips": 0, "commands": 0}
         self._estop = False
-        self._fault = False
+        self._fault: int | None = None  # the channel whose model faulted (all are disabled)
         self._tripped = False
         self._beat = 0
         self._last_activity = now_ns()
-        self._reading = (0, 0)
         self._tick = -1  # tick of the last sample published: a status follows that sample
         self._sample()
 
+    # --- a single-channel node's motor (the hybrid rig's, the tests')
+    def _only(self) -> Axis:
+        if len(self.axes) != 1:
+            raise AttributeError(f"the node serves {len(self.axes)} channels "
+                                 f"{list(self.config.channels)}: use node.axes[i]")
+        return self.axes[0]
+
+    @property
+    def model(self) -> dm.DeviceModel:
+        return self._only().model
+
+    @property
+    def state(self) -> dm.DeviceState:
+        return self._only().state
+
     # --- pieces shared by both modes
     def _sample(self) -> None:
-        """Read the sensors once per state time (sync replies repeat it: no extra noise)."""
-        if not self.state.finite:
-            if not self._fault:
-                self._fault = True
-                dm.set_enabled(self.state, False)
-                self._report(Severity.FAULT, DeviceCode.MODEL_FAULT,
+        """Read every channel's sensors once per state time (sync replies repeat them: no extra
+        noise). A channel whose state is not finite keeps its last reading and faults the
+        node."""
+        for a in self.axes:
+            if not a.state.finite:
+                if self._fault is None:
+                    self._model_fault(a)
+                continue
+            count = int(to_signed(dm.read_counts(a.model, a.state)))
+            a.reading = (count, dm.read_current_code(a.model, a.state))
+
+    def _model_fault(self, bad: Axis) -> None:
+        """Every amplifier off until RESET (a drive disables all its axes on a fault)."""
+        self._fault = bad.channel
+        for a in self.axes:
+            dm.set_enabled(a.state, False)
+        if len(self.axes) == 1:
+            self._report_all(Severity.FAULT, DeviceCode.MODEL_FAULT,
                              "device model state is not finite; amplifier disabled until RESET")
             return
-        count = int(to_signed(dm.read_counts(self.model, self.state)))
-        self._reading = (count, dm.read_current_code(self.model, self.state))
+        for a in self.axes:
+            whose = "this channel's" if a is bad else f"channel {bad.channel}'s"
+            self._report(a, Severity.FAULT, DeviceCode.MODEL_FAULT,
+                         f"{whose} device model state is not finite; every channel of node "
+                         f"{self.link.node_id} disabled until RESET")
 
     def _publish_sensors(self, tick: int) -> None:
-        c, a = self._reading
-        self.link.publish(self._sensors_topic, SensorsIn((c,), (a,)), tick=tick)
+        for a in self.axes:
+            c, adc = a.reading
+            self.link.publish(a.sensors_topic, SensorsIn((c,), (adc,)), tick=tick)
 
-    def _report(self, severity: Severity, code: DeviceCode, text: str) -> None:
-        self.link.publish(self._status_topic, Status(severity, self._node_state(), int(code),
-                                                     text), tick=self._tick)
+    def _report(self, axis: Axis, severity: Severity, code: DeviceCode, text: str) -> None:
+        self.link.publish(axis.status_topic, Status(severity, self._node_state(axis), int(code),
+                                                    text), tick=self._tick)
 
-    def _node_state(self) -> NodeState:
+    def _report_all(self, severity: Severity, code: DeviceCode, text: str) -> None:
+        """An event of the node, on every channel's status topic."""
+        for a in self.axes:
+            self._report(a, severity, code, text)
+
+    def _node_state(self, axis: Axis) -> NodeState:
         if self._estop:
             return NodeState.ESTOP
-        if self._fault:
+        if self._fault is not None:
             return NodeState.FAULT
-        return NodeState.RUNNING if self.state.enabled else NodeState.READY
+        return NodeState.RUNNING if axis.state.enabled else NodeState.READY
 
     def _heartbeat(self) -> None:
-        self.link.publish(self._heartbeat_topic, Heartbeat(self._node_state()), tick=self._beat)
+        for a in self.axes:
+            self.link.publish(a.heartbeat_topic, Heartbeat(self._node_state(a)), tick=self._beat)
         self._beat += 1
 
+    def _disable_all(self) -> None:
+        for a in self.axes:
+            dm.set_enabled(a.state, False)
+
     def _latch(self, msg: Message) -> bool:
-        """Latch this channel's code from a DAC frame; False (amplifier off) for a bad frame,
-        during ESTOP or after a model fault."""
+        """Latch every channel's code from a DAC frame; False (amplifiers off) when no channel
+        latched: a frame without any of the channels, ESTOP or a model fault. A channel the
+        frame has no code for is disabled (a bad frame)."""
         codes = msg.body.codes
-        k = self.config.channel
-        if len(codes) <= k:
+        present = [a for a in self.axes if a.channel < len(codes)]
+        if len(present) < len(self.axes):
             self.counts["bad_frames"] += 1
-            dm.set_enabled(self.state, False)
-            if self.counts["bad_frames"] == 1:
-                self._report(Severity.WARNING, DeviceCode.BAD_FRAME,
+        for a in self.axes:
+            if a in present:
+                continue
+            dm.set_enabled(a.state, False)
+            if not a.bad_frame_reported:
+                a.bad_frame_reported = True
+                self._report(a, Severity.WARNING, DeviceCode.BAD_FRAME,
                              f"DAC frame from node {msg.node_id} has {len(codes)} codes; "
-                             f"channel {k} needs at least {k + 1}; amplifier disabled")
+                             f"channel {a.channel} needs at least {a.channel + 1}; amplifier "
+                             "disabled")
+        if self._estop or self._fault is not None or not present:
             return False
-        if self._estop or self._fault:
-            return False
-        dm.set_dac_code(self.model, self.state, codes[k])
+        for a in present:
+            dm.set_dac_code(a.model, a.state, codes[a.channel])
         return True
 
     def _handle_commands(self) -> bool:
@@ -186,31 +324,42 @@ class DeviceNode:
                 return False
             if cmd == CommandCode.ESTOP:
                 self._estop = True
-                dm.set_enabled(self.state, False)
-                self._report(Severity.FAULT, DeviceCode.ESTOP, "emergency stop: amplifier "
-                             "disabled until RESET")
+                self._disable_all()
+                self._report_all(Severity.FAULT, DeviceCode.ESTOP, "emergency stop: amplifier "
+                                 "disabled until RESET")
             elif cmd == CommandCode.RESET:
-                fresh = dm.initial_state(self.model)
-                fresh.rng = self.state.rng  # the noise stream continues
-                self.state = fresh
-                self._estop = self._fault = self._tripped = False
+                for a in self.axes:
+                    fresh = dm.initial_state(a.model)
+                    fresh.rng = a.state.rng  # the noise stream continues
+                    a.state = fresh
+                self._estop = self._tripped = False
+                self._fault = None
                 self._sample()
-                self._report(Severity.INFO, DeviceCode.RESET, "reset: motor at rest, count 0")
+                self._report_all(Severity.INFO, DeviceCode.RESET, "reset: motor at rest, "
+                                 "count 0")
         return True
 
     def _idle(self, now: int) -> bool:
         limit = self.config.idle_timeout_s
         return limit > 0 and now - self._last_activity > limit * 1e9
 
+    def _advance(self, duration_s: float) -> None:
+        for a in self.axes:
+            dm.advance(a.model, a.state, duration_s)
+        self._sample()
+
     # --- the two loops
     def run(self, stop: threading.Event | None = None) -> int:
         """Run until STOP (or `stop` set): EXIT_OK; or the idle timeout: EXIT_IDLE."""
         stop = stop or threading.Event()
-        self._report(Severity.INFO, DeviceCode.STARTED,
-                     f"device node {self.link.node_id} on channel {self.config.channel}: "
-                     f"{self.config.mode} mode, unit {self.model.unit}, load "
-                     f"{self.model.load.name}")
-        loop = self._run_free if self.config.mode == "free" else self._run_lockstep
+        cfg = self.config
+        for a in self.axes:
+            self._report(a, Severity.INFO, DeviceCode.STARTED,
+                         f"device node {self.link.node_id} on channel {a.channel}: {cfg.mode} "
+                         f"mode, unit {a.model.unit}, load {a.model.load.name}"
+                         + (f" (one of its channels {list(cfg.channels)})"
+                            if len(self.axes) > 1 else ""))
+        loop = self._run_free if cfg.mode == "free" else self._run_lockstep
         return loop(stop)
 
     def _run_free(self, stop: threading.Event) -> int:
@@ -231,8 +380,7 @@ class DeviceNode:
                 break
             start = now_ns()
             if k > k_prev:
-                dm.advance(self.model, self.state, (k - k_prev) * cfg.period_s)
-                self._sample()
+                self._advance((k - k_prev) * cfg.period_s)
             self._publish_sensors(k)
             self._tick = k
             self.counts["ticks"] += 1
@@ -249,15 +397,15 @@ class DeviceNode:
                     last_frame_ns = start
                     if self._tripped:
                         self._tripped = False
-                        self._report(Severity.INFO, DeviceCode.RESUMED,
-                                     "DAC frames again: amplifier enabled")
-            elif (self.state.enabled and last_frame_ns is not None
-                  and start - last_frame_ns > watchdog):
-                dm.set_enabled(self.state, False)
+                        self._report_all(Severity.INFO, DeviceCode.RESUMED,
+                                         "DAC frames again: amplifier enabled")
+            elif (last_frame_ns is not None and start - last_frame_ns > watchdog
+                  and any(a.state.enabled for a in self.axes)):
+                self._disable_all()
                 self._tripped = True
                 self.counts["watchdog_trips"] += 1
-                self._report(Severity.WARNING, DeviceCode.WATCHDOG,
-                             f"no DAC frame for {cfg.watchdog_s} s: amplifier disabled (0 V)")
+                self._report_all(Severity.WARNING, DeviceCode.WATCHDOG,
+                                 f"no DAC frame for {cfg.watchdog_s} s: amplifier disabled (0 V)")
             if not self._handle_commands():
                 return EXIT_OK
             if start >= next_beat:
@@ -275,9 +423,9 @@ class DeviceNode:
                 k = due + 1
                 if end >= next_overrun_report:
                     next_overrun_report = end + _OVERRUN_REPORT_NS
-                    self._report(Severity.WARNING, DeviceCode.OVERRUN,
-                                 f"own loop late: {rec.overruns} overruns, {rec.skipped} "
-                                 f"periods skipped so far (the model follows real time)")
+                    self._report_all(Severity.WARNING, DeviceCode.OVERRUN,
+                                     f"own loop late: {rec.overruns} overruns, {rec.skipped} "
+                                     "periods skipped so far (the model follows real time)")
         return EXIT_OK
 
     def _run_lockstep(self, stop: threading.Event) -> int:
@@ -295,8 +443,7 @@ class DeviceNode:
                 else:
                     self.counts["frames"] += 1
                     self._latch(m)
-                    dm.advance(self.model, self.state, cfg.period_s)
-                    self._sample()
+                    self._advance(cfg.period_s)
                     self.counts["ticks"] += 1
                 self._publish_sensors(m.tick)
                 self._tick = m.tick
@@ -319,22 +466,33 @@ class DeviceNode:
         return EXIT_IDLE
 
     # --- report
+    def _axis_summary(self, a: Axis) -> dict[str, Any]:
+        s = a.state
+        return {"channel": a.channel, "unit": a.model.unit, "load": a.model.load.name,
+                "reading": {"counts": a.reading[0], "adc_code": a.reading[1]},
+                "state": {"time_s": s.time_s, "theta_m": s.theta_m, "omega_m": s.omega_m,
+                          "enabled": s.enabled},
+                "model_fault": not s.finite}
+
     def summary(self) -> dict[str, Any]:
-        """Counters, the loop's timing and the link's statistics, JSON-ready. Latency: free mode,
-        wake-up minus release; lockstep, frame arrival minus its send stamp (same host clock)."""
+        """Counters, the loop's timing and the link's statistics, JSON-ready; `channels`: per
+        channel its unit, load, last reading and state (a single-channel node also has its
+        channel's keys at the top level, as before channels were several). Counters are the
+        node's: `replies` counts reply sets (one SensorsIn per channel each), `bad_frames`
+        frames without the code of at least one channel. Latency: free mode, wake-up minus
+        release; lockstep, frame arrival minus its send stamp (same host clock)."""
         rec = self.recorder
         ex, lat = rec.exec_summary(), rec.latency_summary()
+        axes = [self._axis_summary(a) for a in self.axes]
+        one = {k: v for k, v in axes[0].items() if k != "model_fault"} if len(axes) == 1 else {}
         return {
-            "node_id": self.link.node_id, "channel": self.config.channel,
-            "mode": self.config.mode, "period_s": self.config.period_s, "unit": self.model.unit,
-            "load": self.model.load.name, **self.counts,
+            "node_id": self.link.node_id, **one, "mode": self.config.mode,
+            "period_s": self.config.period_s, **self.counts,
             "loop": {"exec": None if ex is None else dataclasses.asdict(ex),
                      "latency": None if lat is None else dataclasses.asdict(lat),
                      "overruns": rec.overruns, "skipped": rec.skipped,
                      "max_consecutive_overruns": rec.max_consecutive_overruns},
-            "reading": {"counts": self._reading[0], "adc_code": self._reading[1]},
-            "state": {"time_s": self.state.time_s, "theta_m": self.state.theta_m,
-                      "omega_m": self.state.omega_m, "enabled": self.state.enabled},
+            "channels": axes, "fault_channel": self._fault,
             "link": self.link.snapshot(),
         }
 
@@ -343,18 +501,20 @@ class DeviceNode:
             self.link.close()
 
 
-def serve(model: dm.DeviceModel, state: dm.DeviceState, config: NodeConfig,
+def serve(model: dm.DeviceModel | Sequence[dm.DeviceModel],
+          state: dm.DeviceState | Sequence[dm.DeviceState], config: NodeConfig,
           out: TextIO = sys.stdout) -> int:
     """Run a device node in this process until STOP, SIGTERM/SIGINT or the idle timeout, then
-    print its summary as one JSON line on `out`; returns the exit code."""
+    print its summary as one JSON line on `out`; returns the exit code. `model`, `state`: as
+    for `DeviceNode`."""
     stop = threading.Event()
     node = DeviceNode(model, state, config)
     previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGTERM,
                                                                      signal.SIGINT)}
     try:
-        print(f"brahma device: node {config.node_id}, channel {config.channel}, {config.mode} "
-              f"mode, period {config.period_s * 1e3:g} ms, unit {model.unit}, load "
-              f"{model.load.name}; listen {list(config.listen)}, connect "
+        axes = "; ".join(a.describe() for a in node.axes)
+        print(f"brahma device: node {config.node_id}, {config.mode} mode, period "
+              f"{config.period_s * 1e3:g} ms, {axes}; listen {list(config.listen)}, connect "
               f"{list(config.connect)}", file=sys.stderr, flush=True)
         code = node.run(stop)
         print(json.dumps(node.summary()), file=out, flush=True)
