@@ -11,13 +11,13 @@ import time
 
 import pytest
 from helpers.device_process import DeviceNodeProcess
+from helpers.device_replay import replies_for
 
 from brahma.hil import device_model as dm
 from brahma.hil.link import Link, free_local_port
 from brahma.hil.schema import FLAG_SIMULATED, NodeState, SensorsIn
 from brahma.host import cli
 from brahma.io.codes import volts_to_code
-from brahma.io.counter import to_signed
 from brahma.io.device_board import DeviceCode, StaleStreamError, sensors_topic
 
 DEADLINE_S = 20.0
@@ -168,14 +168,7 @@ def test_lockstep_answers_each_frame_once_with_its_tick_and_matches_the_model_st
     assert all(m.flags & FLAG_SIMULATED and m.node_id == 11 for m in got)
     assert summary["frames"] == n and summary["ticks"] == n
     model, noise = dm.build_named("bench-1", seed=seed)
-    state = dm.initial_state(model, noise)
-    dm.read_counts(model, state), dm.read_current_code(model, state)  # the node's first reading
-    expected = []
-    for c in codes:
-        dm.set_dac_code(model, state, c)
-        dm.advance(model, state, PERIOD_S)
-        expected.append((int(to_signed(dm.read_counts(model, state))),
-                         dm.read_current_code(model, state)))
+    expected = replies_for(model, dm.initial_state(model, noise), codes, PERIOD_S)
     assert [(m.body.counts[0], m.body.adc_codes[0]) for m in got] == expected
     assert read == [c for c, _ in expected]  # activation zeroed the counter at count 0
     assert max(read) > 1000 and min(read) < max(read)  # it moved, both ways
@@ -187,6 +180,16 @@ def test_lockstep_answers_each_frame_once_with_its_tick_and_matches_the_model_st
     (["--unit", "bench-9"], "unknown device unit"),
     (["--load", "spring"], "unknown load"),
     (["--period-s", "0"], "period_s"),
+    # several channels: per-channel options once (for all) or once per --channel
+    (["--channel", "0", "--channel", "1", "--joint", "theta3", "--joint", "theta4", "--joint",
+      "theta5"], "--joint given 3 times (['theta3', 'theta4', 'theta5']) for 2 --channel"),
+    (["--channel", "2", "--channel", "3", "--channel", "4", "--seed", "1", "--seed", "2"],
+     "--seed given 2 times ([1, 2]) for 3 --channel values [2, 3, 4]"),
+    (["--substep-s", "1e-4", "--substep-s", "5e-5"], "--substep-s given 2 times"),
+    (["--channel", "1", "--channel", "1"], "channel(s) [1] given twice"),
+    (["--channel", "0", "--channel", "16"], "channel 16"),
+    (["--channel", "0", "--channel", "1", "--joint", "theta3", "--joint", "theta9"],
+     "channel 1: finger load"),
 ])
 def test_bad_device_options_are_refused_without_a_traceback(args, words, capsys):
     port = free_local_port()
@@ -198,3 +201,46 @@ def test_bad_device_options_are_refused_without_a_traceback(args, words, capsys)
 def test_a_device_needs_an_endpoint(capsys):
     assert cli.main(["device", "--node-id", "3"]) == 2
     assert "--listen or --connect" in capsys.readouterr().err
+
+
+def test_one_process_serves_several_channels_each_with_its_own_options_in_order():
+    """`--channel` repeated with --joint/--seed/--substep-s in the same order (--finger once,
+    for every channel): in lockstep, each channel's counts are those of the model built here
+    from its own options, and all come from the one node id."""
+    port = free_local_port()
+    rig, n = "proc-multi", 100
+    link = Link.open(1, rig=rig, listen=[f"tcp/127.0.0.1:{port}"])
+    axes = {1: ("theta3", 7, 1e-4), 3: ("theta6", 8, 5e-5)}
+    args = [a for k, (joint, seed, h) in axes.items()
+            for a in ("--channel", str(k), "--joint", joint, "--seed", str(seed),
+                      "--substep-s", str(h))]
+    dev = DeviceNodeProcess(
+        link, [sys.executable, "-m", "brahma.host.cli", "device", "--node-id", "16",
+               "--connect", f"tcp/127.0.0.1:{port}", "--rig", rig, "--mode", "lockstep",
+               "--finger", "IV", "--idle-timeout-s", "60", *args],
+        {"mode": "lockstep", "channels": tuple(axes), "sync_timeout_s": 2.0,
+         "activate_timeout_s": DEADLINE_S})
+    try:
+        replies = {k: link.subscribe(sensors_topic(k), SensorsIn, queue_size=4 * n)
+                   for k in axes}
+        dev.activate()
+        codes = [(int(volts_to_code(3.0 * math.sin(2 * math.pi * i / n))),
+                  int(volts_to_code(-2.0 * math.sin(2 * math.pi * i / n)))) for i in range(n)]
+        for c in codes:
+            dev.dac.write_codes(list(c), list(axes))
+            dev.quad.read_counts(list(axes))
+        time.sleep(0.2)
+        got = {k: [m for m in replies[k].drain() if m.tick >= 0] for k in axes}
+    finally:
+        out = dev.stop_process(DEADLINE_S)
+    summary = json.loads(out)
+    assert [c["channel"] for c in summary["channels"]] == [1, 3]
+    assert [c["load"] for c in summary["channels"]] == ["IV_theta3", "IV_theta6"]
+    assert summary["frames"] == n and "channel" not in summary
+    for i, (k, (joint, seed, h)) in enumerate(axes.items()):
+        assert [m.tick for m in got[k]] == list(range(n))
+        assert {m.node_id for m in got[k]} == {16}
+        model, noise = dm.build_named("bench-1", seed=seed, joint=joint, substep_s=h)
+        expected = replies_for(model, dm.initial_state(model, noise), [c[i] for c in codes],
+                               PERIOD_S)
+        assert [(m.body.counts[0], m.body.adc_codes[0]) for m in got[k]] == expected, k
