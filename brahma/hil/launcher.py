@@ -7,16 +7,17 @@ docs/rig.md).
         outcome = rig.supervise()        # until the target ends, a node dies or Ctrl-C
     outcome.exit_codes                   # per process: exit code (negative: killed by signal)
 
-Processes (one per rig node; a device node serving several joints is one `brahma device`
-process per joint, like the axes of a multi-axis drive):
+Processes (one per rig node, named as the node; a device node serving several joints is one
+process serving all their channels, like a multi-axis drive):
     target      python -m brahma.hil.rig_target     listens on its endpoint; External Mode on it
     controller  brahma controller                   connects to the target
-    device      brahma device --channel K           connects to the target (channel K = the
-                                                    joint's DAC channel)
+    device      brahma device --channel K ...       connects to the target (one --channel per
+                                                    joint it serves: the joint's DAC channel)
     host        brahma dashboard                    HTTP on the host node's endpoint port
                                                     (not started when headless)
 Endpoints "tcp/127.0.0.1:auto" get a free port at launch (`resolve_endpoints`). Node ids:
-target 1, controller 2, device 16 + channel (`node_ids`).
+target 1, controller 2, device node 16 + its lowest channel (`node_ids`; distinct, since a
+channel belongs to one node).
 
 Start: every process but the host at once; READY is a JSON line {"ready": true, ...} on the
 process's stdout (the target's comes once the controller node and every device answered, so
@@ -92,8 +93,8 @@ class ProcessSpec:
     node_id: int | None
     endpoint: str
     argv: tuple[str, ...]
-    channel: int | None = None
-    joint: str | None = None
+    channels: tuple[int, ...] = ()  # a device node's: the DAC channels it serves
+    joints: tuple[str, ...] = ()  # ...and their joints, in the same order
 
 
 @dataclass(frozen=True)
@@ -136,13 +137,23 @@ def device_channels(rig: Rig) -> dict[str, int]:
     return out
 
 
+def device_nodes(rig: Rig) -> dict[str, dict[str, int]]:
+    """Device node -> its physical joints and their channels ({joint: channel}, in joint
+    order): what one device process serves."""
+    out: dict[str, dict[str, int]] = {}
+    for joint, channel in device_channels(rig).items():
+        out.setdefault(rig.provider(joint), {})[joint] = channel
+    return out
+
+
 def node_ids(rig: Rig) -> dict[str, int]:
-    """Link node id of each process name (target, controller node, one per device joint)."""
+    """Link node id of each process name: target 1, controller node 2, device node 16 + its
+    lowest channel."""
     ids = {target_name(rig): TARGET_ID}
     if rig.controller != target_name(rig):
         ids[rig.controller] = CONTROLLER_ID
-    for joint, channel in device_channels(rig).items():
-        ids[device_process_name(rig, joint)] = DEVICE_ID_BASE + channel
+    for node, served in device_nodes(rig).items():
+        ids[node] = DEVICE_ID_BASE + min(served.values())
     return ids
 
 
@@ -169,9 +180,8 @@ def target_name(rig: Rig) -> str:
 
 
 def device_process_name(rig: Rig, joint: str) -> str:
-    node = rig.provider(joint)
-    served = [j for j in rig.physical_joints() if rig.provider(j) == node]
-    return node if len(served) == 1 else f"{node}.{joint}"
+    """The process serving `joint`'s actuator: its device node's (one process per node)."""
+    return rig.provider(joint)
 
 
 def port_of(endpoint: str) -> int:
@@ -210,9 +220,7 @@ def plan_rig(rig: Rig, run_dir: Path, options: LaunchOptions) -> RigPlan:
         raise ConfigError(f"rig {rig.name}: as fast as possible needs the device nodes in "
                           "lockstep (device_mode 'lockstep'); a free device runs on its own "
                           "clock")
-    devices = device_channels(rig)
-    extra = len(devices) - len({rig.provider(j) for j in devices})  # 2nd.. joint of a node
-    endpoints, spare = resolve_endpoints(rig, extra)
+    endpoints, _ = resolve_endpoints(rig)
     ids = node_ids(rig)
     rig_arg = str(rig.path) if rig.path is not None else rig.name
     py = (sys.executable, "-m")
@@ -247,22 +255,21 @@ def plan_rig(rig: Rig, run_dir: Path, options: LaunchOptions) -> RigPlan:
         cargs += ["--inject", o.inject, "--node-name", c] if o.inject else []
         procs.append(ProcessSpec(c, c, "controller", ids[c], endpoints[c],
                                  (*cargs, *o.extra.get(c, ()))))
-    used_node_ep: set[str] = set()
-    for joint, channel in devices.items():
-        name = device_process_name(rig, joint)
-        node = rig.provider(joint)
-        ep = endpoints[node] if node not in used_node_ep else spare.pop()
-        used_node_ep.add(node)
-        finger, _, theta = joint.partition("_")
-        dargs = [*cli, "device", "--node-id", str(ids[name]), "--rig", rig.name, "--channel",
-                 str(channel), "--listen", ep, "--connect", target_ep, "--mode", o.device_mode,
-                 "--finger", finger, "--joint", theta, "--seed", str(channel),
+    for node, served in device_nodes(rig).items():
+        ep = endpoints[node]
+        dargs = [*cli, "device", "--node-id", str(ids[node]), "--rig", rig.name, "--listen",
+                 ep, "--connect", target_ep, "--mode", o.device_mode,
                  "--period-s", f"{1.0 / rig.base_hz:g}",
-                 "--substep-s", f"{device_substep_s(joint, o.hand):g}",
                  "--idle-timeout-s", f"{o.device_idle_timeout_s + o.ready_timeout_s:g}"]
+        for joint, channel in served.items():  # one motor per channel; seed = its channel
+            finger, _, theta = joint.partition("_")
+            dargs += ["--channel", str(channel), "--finger", finger, "--joint", theta,
+                      "--seed", str(channel),
+                      "--substep-s", f"{device_substep_s(joint, o.hand):g}"]
         dargs += ["--params", str(o.hand)] if o.hand else []
-        procs.append(ProcessSpec(name, node, "device", ids[name], ep,
-                                 (*dargs, *o.extra.get(name, ())), channel, joint))
+        procs.append(ProcessSpec(node, node, "device", ids[node], ep,
+                                 (*dargs, *o.extra.get(node, ())), tuple(served.values()),
+                                 tuple(served)))
     if not o.headless:
         for host in rig.nodes_of("host"):
             hargs = [*cli, "dashboard", "--connect", target_ep, "--rig", rig.name,
@@ -479,7 +486,7 @@ class Launcher:
     def _culprit(self, name: str, error: LaunchError) -> LaunchError:
         """A target that failed naming a node that is missing: blame that node."""
         ready = self.nodes[name].ready_message or {}
-        missing = ready.get("missing") or []
+        missing = list(dict.fromkeys(ready.get("missing") or []))  # once per node
         if name == self.plan.target.name and missing:
             who = [self.nodes[n] for n in missing if n in self.nodes]
             tails = "\n".join(f"--- {n.spec.name} ({describe_exit(n.returncode)}):\n"
@@ -493,7 +500,8 @@ class Launcher:
         return {"rig": p.rig.name, "endpoints": p.endpoints,
                 "processes": [{"name": s.name, "node": s.node, "role": s.role,
                                "node_id": s.node_id, "endpoint": s.endpoint,
-                               "channel": s.channel, "joint": s.joint, "argv": list(s.argv)}
+                               "channels": list(s.channels), "joints": list(s.joints),
+                               "argv": list(s.argv)}
                               for s in p.processes]}
 
     def connect_client(self, timeout_s: float = 10.0) -> Any:

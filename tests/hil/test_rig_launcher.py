@@ -3,6 +3,7 @@ with short-lived stand-in processes; the real rigs run in test_rig_run.py."""
 
 from __future__ import annotations
 
+import argparse
 import sys
 import time
 from dataclasses import replace
@@ -16,12 +17,14 @@ from brahma.hil.launcher import (
     LaunchOptions,
     describe_exit,
     device_channels,
+    device_nodes,
     node_ids,
     plan_rig,
     port_of,
     resolve_endpoints,
 )
 from brahma.hil.rig import load_rig, parse_rig
+from brahma.host.commands import device as device_command
 
 
 def test_plan_of_each_bundled_rig(tmp_path):
@@ -29,7 +32,7 @@ def test_plan_of_each_bundled_rig(tmp_path):
     for name, roles in (("sil", ["target", "host"]),
                         ("classical", ["target", "controller", "host"]),
                         ("hybrid", ["target", "controller", "device", "host"]),
-                        ("prototyping", ["target", "controller", *["device"] * 4, "host"])):
+                        ("prototyping", ["target", "controller", "device", "host"])):
         plan = plan_rig(load_rig(name), tmp_path, opts)
         assert [p.role for p in plan.processes] == roles, name
         ports = [port_of(p.endpoint) for p in plan.processes]
@@ -63,17 +66,38 @@ def test_device_wiring(tmp_path):
     assert device_channels(hybrid) == {"IV_theta5": 6}  # its index among the 12 joints
     assert node_ids(hybrid) == {"target": 1, "controller": 2, "device_IV_theta5": 22}
     assert device_channels(proto) == {f"IV_theta{k}": k - 3 for k in range(3, 7)}
+    # one device node for the four joints: one process, named as the node, id 16 + channel 0
+    assert device_nodes(proto) == {"drive_IV": {f"IV_theta{k}": k - 3 for k in range(3, 7)}}
+    assert node_ids(proto) == {"target": 1, "controller": 2, "drive_IV": 16}
     plan = plan_rig(proto, tmp_path, LaunchOptions(token="t"))
     devices = [p for p in plan.processes if p.role == "device"]
-    assert [p.name for p in devices] == [f"drive_IV.IV_theta{k}" for k in range(3, 7)]
-    assert [p.channel for p in devices] == [0, 1, 2, 3]
+    assert [(p.name, p.node, p.node_id) for p in devices] == [("drive_IV", "drive_IV", 16)]
+    dev = devices[0]
+    assert dev.channels == (0, 1, 2, 3)
+    assert dev.joints == tuple(f"IV_theta{k}" for k in range(3, 7))
+    assert dev.endpoint == plan.endpoints["drive_IV"]
+    argv = list(dev.argv)
+
+    def each(option):
+        return [argv[i + 1] for i, a in enumerate(argv) if a == option]
+
+    # each --channel with its joint, seed and substep, in the same order
+    assert each("--channel") == ["0", "1", "2", "3"]
+    assert each("--joint") == ["theta3", "theta4", "theta5", "theta6"]
+    assert each("--finger") == ["IV"] * 4 and each("--seed") == ["0", "1", "2", "3"]
+    assert each("--node-id") == ["16"] and each("--listen") == [dev.endpoint]
     # the distal joint's light link needs a finer device substep than the others
-    sub = {p.joint: float(p.argv[p.argv.index("--substep-s") + 1]) for p in devices}
-    assert sub["IV_theta6"] < sub["IV_theta3"]
-    for p in devices:
-        argv = list(p.argv)
-        assert argv[argv.index("--channel") + 1] == str(p.channel)
-        assert argv[argv.index("--joint") + 1] == p.joint.split("_")[1]
+    sub = dict(zip(dev.joints, map(float, each("--substep-s")), strict=True))
+    assert sub["IV_theta6"] < sub["IV_theta3"] == sub["IV_theta4"] == sub["IV_theta5"]
+    # the command line is one the device command accepts, with the channels paired as above
+    parser = argparse.ArgumentParser()
+    device_command.register(parser.add_subparsers())
+    parsed = device_command.per_channel(parser.parse_args(argv[argv.index("device"):]))
+    assert [(c["channel"], c["joint"], c["seed"]) for c in parsed] == [
+        (k - 3, f"theta{k}", k - 3) for k in range(3, 7)]
+    hybrid_dev = plan_rig(hybrid, tmp_path, LaunchOptions(token="t")).process(
+        "device_IV_theta5")
+    assert hybrid_dev.channels == (6,) and hybrid_dev.node_id == 22
 
 
 def test_fixed_ports_are_kept_and_auto_ports_avoid_them(tmp_path):
@@ -148,6 +172,23 @@ def test_the_target_blames_the_missing_node(tmp_path):
                      "'missing': ['controller']}), flush=True)")
     with pytest.raises(LaunchError, match=r"node\(s\) \['controller'\] did not come up"):
         Launcher(plan).start()
+
+
+def test_a_device_node_missing_on_several_channels_is_named_once(tmp_path):
+    """The target names the node of each silent channel: one 4-channel node, named once."""
+    plan = plan_rig(load_rig("prototyping"), tmp_path, LaunchOptions(token="t", grace_s=1.0))
+    plan = _stand_in(plan, "controller", "import json, time; print(json.dumps({'ready': True})"
+                     ", flush=True); time.sleep(30)")
+    plan = _stand_in(plan, "drive_IV", "import sys, time; print('no counts', file=sys.stderr, "
+                     "flush=True); time.sleep(30)")
+    plan = _stand_in(plan, "target", "import json; print(json.dumps({'ready': False, "
+                     "'error': 'no counts on channel(s) 0, 1, 2, 3', "
+                     "'missing': ['drive_IV'] * 4}), flush=True)")
+    with pytest.raises(LaunchError) as exc:
+        Launcher(plan).start()
+    msg = str(exc.value)
+    assert "node(s) ['drive_IV'] did not come up" in msg
+    assert msg.count("--- drive_IV") == 1 and "no counts" in msg
 
 
 def test_describe_exit():

@@ -22,7 +22,7 @@ from brahma.logs import read_log
 
 ROLES = {"sil": ["target"], "classical": ["target", "controller", "host"],
          "hybrid": ["target", "controller", "device"],
-         "prototyping": ["target", "controller", "device", "device", "device", "device"]}
+         "prototyping": ["target", "controller", "device"]}
 
 
 def args(rig: str, out, *extra: str) -> list[str]:
@@ -140,10 +140,10 @@ def test_hybrid_in_lockstep(tmp_path, capsys):
 
 @pytest.mark.timeout(300)
 def test_prototyping_in_lockstep(tmp_path, capsys):
-    """Four device processes (one per joint of finger IV), the controller node and the target
-    in one synchronous loop: each base tick the devices advance one period with the DAC
-    frame, each controller tick waits for its command. Deterministic, whatever the load of the
-    machine (four free-running devices next to target and controller overload 2 cores)."""
+    """One device process serving the four joints of finger IV (a 4-axis drive: one node, four
+    channels), the controller node and the target in one synchronous loop: each base tick the
+    device advances its four motors one period with the DAC frame, each controller tick waits
+    for its command. Deterministic, whatever the load of the machine."""
     out = tmp_path / "run"
     code, text = brahma_run_here("prototyping", out, capsys, "--headless", "--afap",
                                  "--device-mode", "lockstep", "--duration", "1.5")
