@@ -94,6 +94,12 @@ def until(condition, step=None):
     return condition()
 
 
+def beat(quad, k):
+    """The state in channel k's newest heartbeat (None before the first)."""
+    m = quad.heartbeat(k)
+    return None if m is None else m.body.state
+
+
 def codes_at(k, n, channels):
     """A different voltage course per channel: sines of different amplitude and phase."""
     return [int(volts_to_code((2.0 + i) * math.sin(2 * math.pi * k / n + i)))
@@ -201,7 +207,7 @@ def test_the_watchdog_disables_every_channel_once_and_frames_resume_them():
         assert trips >= 1
         for k in channels:  # one watchdog for the node, reported on every channel
             assert reports.codes(k).count(DeviceCode.WATCHDOG) == trips
-        assert until(lambda: all(quad.heartbeat(k).body.state == NodeState.READY
+        assert until(lambda: all(beat(quad, k) == NodeState.READY
                                  for k in channels), reports.collect)
         # frames again: every channel resumes
         assert reports.wait_on_every_channel(DeviceCode.RESUMED, write)
@@ -222,7 +228,7 @@ def test_estop_holds_every_channel_until_reset_puts_each_back_at_count_zero():
         reports = Reports(quad, channels)
         target.publish(COMMAND_TOPIC, Command(CommandCode.ESTOP, target_node=NODE_ID), tick=0)
         assert reports.wait_on_every_channel(DeviceCode.ESTOP, write)
-        assert until(lambda: all(quad.heartbeat(k).body.state == NodeState.ESTOP
+        assert until(lambda: all(beat(quad, k) == NodeState.ESTOP
                                  for k in channels), write)
         for _ in range(50):  # frames keep coming: every amplifier stays off
             write()
@@ -258,7 +264,7 @@ def test_a_model_fault_on_one_channel_disables_every_channel_and_is_reported_on_
         assert all(len(t) == 1 for t in texts.values()), texts  # reported once on each
         assert texts[1][0].startswith("this channel's")  # naming the channel that faulted
         assert texts[0][0].startswith("channel 1's") and texts[2][0].startswith("channel 1's")
-        assert until(lambda: all(quad.heartbeat(k).body.state == NodeState.FAULT
+        assert until(lambda: all(beat(quad, k) == NodeState.FAULT
                                  for k in channels))
         s = node.summary()
         assert s["fault_channel"] == 1
