@@ -43,6 +43,7 @@ class LogPump:
         self.lost = dict.fromkeys(taps.names(), 0)
         self.dropped = 0  # refused by the writer (it fell behind)
         self.param_changes = 0
+        self.param_changes_lost = 0  # fell out of the change log before they were drained
         self._lock = threading.Lock()  # one drain at a time (thread, task, final drain)
         self.error: BaseException | None = None  # what stopped the thread, if anything
         self._thread: threading.Thread | None = None
@@ -79,6 +80,8 @@ class LogPump:
             return 0
         log = self.params.change_log
         end = len(log)
+        if self._param_cursor < log.first:  # fell behind the kept changes (never, normally)
+            self.param_changes_lost += log.first - self._param_cursor
         for rec in log[self._param_cursor:end]:
             if self.writer is not None:
                 self.writer.write_param(rec.name, rec.version, rec.tick, rec.value,

@@ -570,7 +570,7 @@ class RemoteController:
         self.rtt = LatencyRecorder()  # sensor frame sent -> its command received (ns)
         self.delay_ticks: dict[int, int] = {}  # applied tick - command tick: count
         self.counts = {"frames_sent": 0, "commands": 0, "commands_late": 0, "bad_commands": 0,
-                       "params_relayed": 0, "sync_timeouts": 0}
+                       "params_relayed": 0, "params_not_relayed": 0, "sync_timeouts": 0}
         self.events: list[dict[str, Any]] = []  # watchdog and E-stop events, as logged
         self.log_event = None  # callable(dict) that records an event in the run log
 
@@ -725,6 +725,8 @@ class RemoteController:
     def _relay_params(self, tick: int) -> None:
         log = self.params.change_log
         end = len(log)
+        if self._param_cursor < log.first:  # more changes in one period than the log keeps
+            self.counts["params_not_relayed"] += log.first - self._param_cursor
         for rec in log[self._param_cursor:end]:
             self.link.publish(PARAMS_TOPIC, ParamWrite(rec.name, rec.value), tick=rec.tick)
             self.counts["params_relayed"] += 1

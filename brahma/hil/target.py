@@ -213,6 +213,7 @@ class TargetResult:
     log_lost: int
     log_dropped: int
     param_changes: int
+    param_changes_lost: int  # fell out of the bounded change log before the log took them
     trace_path: Path | None
     trace_dropped: dict[str, int]
     errors: list[str]
@@ -272,7 +273,9 @@ class TargetResult:
             lines.append(f"log {self.log_path}: {self.log_samples} samples, "
                          f"{self.log_lost} lost (overwritten in a tap), {self.log_dropped} "
                          f"dropped (writer behind), {self.param_changes} parameter changes "
-                         f"after the initial values")
+                         f"after the initial values"
+                         + (f" ({self.param_changes_lost} more not logged: they fell out of "
+                            f"the change log)" if self.param_changes_lost else ""))
         if self.trace_path is not None:
             lines.append(f"trace {self.trace_path} (steps dropped from the ring: "
                          f"{self.trace_dropped})")
@@ -504,7 +507,8 @@ class Target:
             final_measured_error=self.controller_task.error.copy(), final_joint_error=joint_err,
             log_path=self.options.log_path, log_samples=sum(pump.samples.values()),
             log_lost=sum(pump.lost.values()), log_dropped=pump.dropped,
-            param_changes=pump.param_changes, trace_path=self.options.trace_path,
+            param_changes=pump.param_changes, param_changes_lost=pump.param_changes_lost,
+            trace_path=self.options.trace_path,
             trace_dropped={} if run.trace is None else run.trace.dropped(), errors=errors,
             helper_fifo=helper)
 

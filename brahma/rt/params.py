@@ -11,7 +11,8 @@ in place.
 from __future__ import annotations
 
 import threading
-from collections.abc import Callable, Iterator, Mapping
+from collections import deque
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Any, Literal
@@ -68,6 +69,63 @@ class ChangeRecord:
     tick: int
     value: Value
     superseded: int = 0
+
+
+class ChangeLog:
+    """The applied changes, numbered from 0 in the order applied; the last `capacity` are kept
+    (the run log has them all: its pump drains this), so a long run with many live writes does
+    not grow. `len` is the number ever appended; `log[a:b]` and `log[i]` take those absolute
+    numbers (negative: from the end), and `first` is the oldest still kept: a reader whose
+    cursor is below it missed `first - cursor` changes. One thread appends; any may read."""
+
+    def __init__(self, capacity: int = 4096) -> None:
+        if capacity < 1:
+            raise ValueError(f"change log capacity must be >= 1, got {capacity}")
+        self._kept: deque[ChangeRecord] = deque(maxlen=capacity)
+        self._count = 0
+        self._lock = threading.Lock()
+
+    @property
+    def capacity(self) -> int:
+        return self._kept.maxlen or 0
+
+    @property
+    def first(self) -> int:
+        return self._count - len(self._kept)
+
+    def extend(self, records: Iterable[ChangeRecord]) -> None:
+        with self._lock:
+            for r in records:
+                self._kept.append(r)
+                self._count += 1
+
+    def __len__(self) -> int:
+        return self._count
+
+    def __iter__(self) -> Iterator[ChangeRecord]:
+        with self._lock:
+            return iter(list(self._kept))
+
+    def __getitem__(self, key: int | slice) -> Any:
+        with self._lock:
+            first, n = self._count - len(self._kept), self._count
+            if isinstance(key, slice):
+                if key.step not in (None, 1):
+                    raise ValueError("change log slices take no step")
+                a, b, _ = key.indices(n)
+                a = max(a, first)
+                return [self._kept[i - first] for i in range(a, max(a, b))]
+            i = key + n if key < 0 else key
+            if not first <= i < n:
+                raise IndexError(f"change {key} is not kept (kept: {first}..{n - 1})")
+            return self._kept[i - first]
+
+    def __eq__(self, other: object) -> bool:
+        if isinstance(other, ChangeLog | list):
+            return list(self) == list(other)
+        return NotImplemented
+
+    __hash__ = None  # type: ignore[assignment]
 
 
 class ParamSnapshot(Mapping[str, Value]):
@@ -172,7 +230,7 @@ class ParamServer:
         self._pending: dict[str, tuple[Value, int]] = {}  # name -> (value, superseded)
         self._lock = threading.Lock()
         self._listener = listener
-        self.change_log: list[ChangeRecord] = []
+        self.change_log = ChangeLog()
 
     def declare(self, name: str, spec: ParamSpec, initial: Any) -> None:
         """Add a parameter with its initial value (version 0)."""

@@ -6,6 +6,7 @@ from __future__ import annotations
 import bisect
 import threading
 import time
+import tracemalloc
 
 import numpy as np
 import pytest
@@ -22,6 +23,7 @@ from brahma.rt import (
     RtSettings,
     RunStatus,
 )
+from brahma.rt.params import ChangeLog, ChangeRecord
 
 K_SPEC = ParamSpec("float", shape=(12, 36), doc="state feedback gain")
 
@@ -224,3 +226,42 @@ def test_snapshots_are_consistent_across_threads_multitask():
     assert bad == [] and len(versions["fast"]) >= 500
     for v in versions.values():
         assert v == sorted(v) and v[-1] > 0  # versions never go back
+
+
+# ---- the change log: bounded, absolute positions
+def test_the_change_log_keeps_the_last_changes_with_absolute_positions():
+    log = ChangeLog(capacity=4)
+    recs = [ChangeRecord("kp", v, 10 * v, float(v)) for v in range(1, 11)]
+    log.extend(recs[:3])
+    assert len(log) == 3 and log.first == 0 and log[0:3] == recs[:3] and log[-1] == recs[2]
+    log.extend(recs[3:])
+    assert len(log) == 10 and log.first == 6 and list(log) == recs[6:]
+    assert log[6:10] == recs[6:] and log[8:] == recs[8:] and log[-1] == recs[9]
+    assert log[0:10] == recs[6:]  # a reader behind the kept ones gets what is kept...
+    assert log.first - 2 == 4  # ...and knows it missed first - cursor of them
+    assert log[10:10] == [] and log == recs[6:]
+    with pytest.raises(IndexError, match="not kept"):
+        log[5]
+    with pytest.raises(ValueError, match="capacity"):
+        ChangeLog(0)
+
+
+def test_a_long_run_of_writes_does_not_grow_the_server():
+    """The 30-min load soak (20 writes/s) grew the target and the controller node by ~20 MB
+    each when every change was kept."""
+    s = ParamServer()
+    s.declare("amp", ParamSpec("float", shape=(12,)), np.zeros(12))
+    tracemalloc.start()  # before the warm-up: the kept changes it leaves are traced too
+    try:
+        for k in range(2 * s.change_log.capacity):
+            s.request("amp", np.full(12, float(k)))
+            s.apply_pending(k)
+        base = tracemalloc.get_traced_memory()[0]
+        for k in range(10_000):
+            s.request("amp", np.full(12, float(k)))
+            s.apply_pending(k)
+        grown = tracemalloc.get_traced_memory()[0] - base
+    finally:
+        tracemalloc.stop()
+    assert len(s.change_log) == 2 * s.change_log.capacity + 10_000
+    assert grown < 100_000, grown  # a kept change of 12 floats is ~400 bytes: 4 MB if all kept
