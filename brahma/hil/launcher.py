@@ -267,6 +267,7 @@ def plan_rig(rig: Rig, run_dir: Path, options: LaunchOptions) -> RigPlan:
                       "--seed", str(channel),
                       "--substep-s", f"{device_substep_s(joint, o.hand):g}"]
         dargs += ["--params", str(o.hand)] if o.hand else []
+        dargs += [] if o.rt else ["--no-rt"]
         procs.append(ProcessSpec(node, node, "device", ids[node], ep,
                                  (*dargs, *o.extra.get(node, ())), tuple(served.values()),
                                  tuple(served)))

@@ -79,6 +79,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="exit (code 3) after this long without DAC frames or commands "
                    "(default 0: never)")
     p.add_argument("--params", type=Path, default=None, help="hand parameter file (TOML)")
+    p.add_argument("--no-rt", action="store_true",
+                   help="no real-time settings (default: SCHED_FIFO for the loop and the link's "
+                   "threads, mlockall, collector frozen)")
+    p.add_argument("--fifo-priority", type=int, default=75,
+                   help="SCHED_FIFO priority of the loop and the link's threads (default 75: "
+                   "under the target's executive, 80, over the controller node, 70)")
     p.set_defaults(func=run)
 
 
@@ -107,6 +113,7 @@ def run(args: argparse.Namespace) -> int:
     from brahma.hil import device_model as dm
     from brahma.hil.device_node import NodeConfig, serve
     from brahma.model.params import load_hand
+    from brahma.rt.rtsetup import apply_node_rt
 
     if not args.listen and not args.connect:
         raise UsageError("give at least one --listen or --connect endpoint")
@@ -134,4 +141,8 @@ def run(args: argparse.Namespace) -> int:
                             heartbeat_s=args.heartbeat_s, idle_timeout_s=args.idle_timeout_s)
     except ConfigError as e:
         raise UsageError(str(e)) from None
+    if not 1 <= args.fifo_priority <= 99:
+        raise UsageError(f"--fifo-priority must be in 1..99, got {args.fifo_priority}")
+    if not args.no_rt:  # the link's threads, opened by serve from this thread, inherit it
+        apply_node_rt(args.fifo_priority, "brahma device")
     return serve(models, states, config)
