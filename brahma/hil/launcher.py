@@ -67,13 +67,14 @@ class LaunchOptions:
     headless: bool = True
     degrade: bool = False
     realtime: bool = True  # False: as fast as possible (rigs without device nodes only)
-    rt: bool = True  # real-time settings (SCHED_FIFO, mlockall) for target and controller
+    rt: bool = True  # real-time settings (SCHED_FIFO, mlockall) for every node
     sync_wait_s: float = 0.0
     status_every_s: float = 2.0
     ready_timeout_s: float = 60.0
     grace_s: float = 5.0
     device_mode: str = "free"
     stale_after: int = 50  # on-time target ticks without a device sample: stale stream
+    max_lag_ms: float = 100.0  # the target's lag guard (remote_io.LagGuard; 0: none)
     device_idle_timeout_s: float = 5.0  # after the start-up allowance (ready_timeout_s)
     params: Path | None = None
     hand: Path | None = None
@@ -233,6 +234,7 @@ def plan_rig(rig: Rig, run_dir: Path, options: LaunchOptions) -> RigPlan:
              "--status-every", f"{o.status_every_s:g}", "--ready-timeout-s",
              f"{o.ready_timeout_s:g}", "--sync-wait-s", f"{o.sync_wait_s:g}",
              "--device-mode", o.device_mode, "--stale-after", str(o.stale_after),
+             "--max-lag-ms", f"{o.max_lag_ms:g}",
              "--wait-start"]
     targs += ["--duration", f"{o.duration_s:g}"] if o.duration_s else []
     targs += ["--degrade"] if o.degrade else []

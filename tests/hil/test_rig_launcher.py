@@ -61,6 +61,24 @@ def test_a_token_that_starts_with_a_dash_reaches_the_nodes(tmp_path):
     assert args.token == "-Ab_9"
 
 
+def test_run_options_reach_the_target(tmp_path, capsys):
+    """`brahma run`'s checks of its own options, and the lag guard's reaching the target."""
+    from brahma.hil.rig_target import _parser
+    from brahma.host.cli import main
+
+    for opts, lag_s in ((LaunchOptions(token="t"), 0.1), (LaunchOptions(token="t", max_lag_ms=0),
+                                                            0.0)):
+        target = plan_rig(load_rig("classical"), tmp_path, opts).target
+        i = target.argv.index("brahma.hil.rig_target")
+        assert _parser().parse_args(target.argv[i + 1:]).max_lag_ms * 1e-3 == lag_s
+    for bad, words in ((["--max-lag-ms", "-5"], "--max-lag-ms"),
+                       (["--max-lag-ms", "nan"], "--max-lag-ms"),
+                       (["--stale-after", "0"], "--stale-after"),
+                       (["--sync-wait-s", "2"], "--sync-wait-s")):
+        assert main(["run", "--out", str(tmp_path / "x"), *bad]) == 2
+        assert words in capsys.readouterr().err
+
+
 def test_device_wiring(tmp_path):
     hybrid, proto = load_rig("hybrid"), load_rig("prototyping")
     assert device_channels(hybrid) == {"IV_theta5": 6}  # its index among the 12 joints

@@ -78,6 +78,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--stale-after", type=int, default=50, metavar="N",
                    help="device nodes: N on-time ticks without a sample is a stale stream "
                         "(safe state; default 50)")
+    p.add_argument("--max-lag-ms", type=float, default=100.0, metavar="MS",
+                   help="the target's lag guard: a tick this far behind real time puts the "
+                        "outputs at 0 V, then stops the run (--degrade: until caught up); 0: "
+                        "no guard (default 100)")
     p.add_argument("--inject", default=None, metavar="SPEC",
                    help="link faults on the publishers of the target and the controller node "
                         "(brahma.hil.faults spec, e.g. drop=0.05,delay=2ms,nodes=controller; "
@@ -114,6 +118,8 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--hand: no such file {args.hand}")
     if args.stale_after < 1:
         raise UsageError(f"--stale-after: expected a positive count, got {args.stale_after}")
+    if not (args.max_lag_ms >= 0 and args.max_lag_ms < float("inf")):
+        raise UsageError(f"--max-lag-ms: expected a number of ms >= 0, got {args.max_lag_ms}")
     if args.sync_wait_s < 0 or args.sync_wait_s >= 1:
         raise UsageError(f"--sync-wait-s: expected 0 <= S < 1, got {args.sync_wait_s}")
     if args.inject:
@@ -129,6 +135,7 @@ def run(args: argparse.Namespace) -> int:
                             sync_wait_s=args.sync_wait_s, params=args.params, hand=args.hand,
                             ready_timeout_s=args.ready_timeout_s,
                             stale_after=args.stale_after, device_mode=args.device_mode,
+                            max_lag_ms=args.max_lag_ms,
                             inject=args.inject)
     try:
         plan = plan_rig(rig, run_dir.resolve(), options)
