@@ -201,6 +201,23 @@ def soak_section(folder: Path) -> list[str]:
     return out
 
 
+def refresh_soak(doc: Path) -> int:
+    """Replace the Soak section of `doc` (or add it before Known gaps / Injecting faults)."""
+    text = doc.read_text()
+    section = "\n".join(soak_section(SOAK_DIR))
+    start = text.find("## Soak\n")
+    if start >= 0:
+        end = text.find("\n## ", start + 1)
+        text = text[:start] + section + "\n" + text[end + 1:]
+    else:
+        at = min(i for i in (text.find("## Known gaps"), text.find("## Injecting faults"),
+                             len(text)) if i >= 0)
+        text = text[:at] + section + "\n" + text[at:]
+    doc.write_text(text)
+    print(f"reliability_table: Soak section of {doc} replaced", file=sys.stderr)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -208,7 +225,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("-k", dest="select", default=None, help="pytest -k selection")
     p.add_argument("--no-fuzz", action="store_true", help="skip the fuzz benches")
     p.add_argument("--out", type=Path, default=DOC)
+    p.add_argument("--soak-only", action="store_true",
+                   help="only replace the Soak section of --out with docs/soak/*.txt (after a "
+                   "new soak run; the other rows are kept)")
     args = p.parse_args(argv)
+    if args.soak_only:
+        return refresh_soak(args.out)
     t0 = time.monotonic()
     rows, outcomes, summary, code = run_tests(args.full, args.select)
     bad_fuzz = False
