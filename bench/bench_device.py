@@ -1,4 +1,4 @@
-"""Bench of the device node (brahma.hil.device_model / device_node, brahma.io.device_board).
+"""Bench of the device node (brahma.hil.device_model / device_node, brahma.hil.device_board).
 
 Run: .venv/bin/python bench/bench_device.py [--seconds 5] [--frames 2000]   (prints tables)
 
@@ -22,10 +22,10 @@ import time
 import numpy as np
 
 from brahma.hil import device_model as dm
+from brahma.hil.device_board import COMMAND_TOPIC, DeviceDac, DeviceQuadrature, sensors_topic
 from brahma.hil.link import Link, free_local_port
 from brahma.hil.schema import Command, CommandCode
 from brahma.io.codes import volts_to_code
-from brahma.io.device_board import COMMAND_TOPIC, DeviceDac, DeviceQuadrature, sensors_topic
 
 
 def percentiles_us(samples_s: np.ndarray) -> tuple[float, float, float, float]:

@@ -23,9 +23,9 @@ from typing import Any
 import numpy as np
 
 from brahma.hil import device_model as dm
+from brahma.hil.device_board import COMMAND_TOPIC, DeviceDac, DeviceQuadrature, sensors_topic
 from brahma.hil.link import Link, free_local_port
 from brahma.hil.schema import Command, CommandCode, SensorsIn
-from brahma.io.device_board import COMMAND_TOPIC, DeviceDac, DeviceQuadrature, sensors_topic
 from brahma.model.params import HandModel
 
 START_TIMEOUT_S = 30.0

@@ -27,9 +27,9 @@ from brahma.control.appendix_c import AppendixCServo, AppendixCState, reduced_mo
 from brahma.experiments._control_appendix_c import motor_parameters
 from brahma.experiments._hil_device import DeviceProcess, DeviceSpec
 from brahma.hil.boards import SimBoardSet
+from brahma.hil.device_board import DeviceDac, DeviceQuadrature
 from brahma.io.codes import IP_BIPOLAR_10V_12BIT
 from brahma.io.counter import CountsUnwrapper
-from brahma.io.device_board import DeviceDac, DeviceQuadrature
 from brahma.io.encoder import EncoderModel
 from brahma.model import actuators as act
 from brahma.model.params import HandModel

@@ -34,6 +34,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from brahma.errors import ConfigError
+from brahma.hil.device_board import COMMAND_TOPIC
 from brahma.hil.link import Link
 from brahma.hil.linkstats import LatencyRecorder
 from brahma.hil.logpump import LogPump
@@ -64,7 +65,6 @@ from brahma.hil.schema import (
     commands_for,
 )
 from brahma.hil.servo_node import ServoNode, ServoNodeState
-from brahma.io.device_board import COMMAND_TOPIC
 from brahma.logs import RunLogWriter
 from brahma.rt.params import ParameterError, ParamServer, ParamSpec, validate
 from brahma.rt.taps import TapSet

@@ -1,6 +1,6 @@
 """The device node: a separate process that plays physical Maxon motors with their encoders on
 the rig's network (spec §0 hybrid HIL, §7 H2/H4; thesis Fig. 5.24-5.26). The target reaches it
-through `brahma.io.device_board` (the same board ABCs as a real IP220 / IP-Quadrature); the
+through `brahma.hil.device_board` (the same board ABCs as a real IP220 / IP-Quadrature); the
 protocol (topics, sync frames, status codes) is described there.
 
 A node serves one channel (one motor) or several, like a multi-axis drive: one box, one clock,
@@ -56,6 +56,15 @@ import zenoh
 
 from brahma.errors import ConfigError
 from brahma.hil import device_model as dm
+from brahma.hil.device_board import (
+    COMMAND_TOPIC,
+    DAC_TOPIC,
+    MODES,
+    DeviceCode,
+    heartbeat_topic,
+    sensors_topic,
+    status_topic,
+)
 from brahma.hil.link import Link, LinkConfig
 from brahma.hil.schema import (
     Command,
@@ -71,15 +80,6 @@ from brahma.hil.schema import (
 )
 from brahma.io.counter import to_signed
 from brahma.io.dac import DacBoard
-from brahma.io.device_board import (
-    COMMAND_TOPIC,
-    DAC_TOPIC,
-    MODES,
-    DeviceCode,
-    heartbeat_topic,
-    sensors_topic,
-    status_topic,
-)
 from brahma.rt.stats import TimingRecorder
 from brahma.rt.timing import now_ns, wait_until
 

@@ -7,7 +7,7 @@ base tick it latches the newest DAC codes received onto the simulated IP220 pins
 on the other side sees exactly what the Industry Pack boards carry.
 
 Hybrid HIL (H4): `RigBoardSet` is the target's board set with the physical joints' channels on
-device nodes (`brahma.io.device_board`: the same driver interface), and `HybridCoupling` feeds
+device nodes (`brahma.hil.device_board`: the same driver interface), and `HybridCoupling` feeds
 each device's measured motor angle into the simulated finger (docs/rig.md, "hybrid coupling").
 
 Protocol with the controller node (keys `brahma/<rig>/<topic>`, bodies of `brahma.hil.schema`):
@@ -46,6 +46,11 @@ import numpy as np
 
 from brahma.errors import BrahmaError, ConfigError
 from brahma.hil.boards import SimBoardSet
+from brahma.hil.device_board import (
+    COMMAND_TOPIC,
+    DeviceDac,
+    DeviceQuadrature,
+)
 from brahma.hil.link import Link
 from brahma.hil.linkstats import LatencyRecorder
 from brahma.hil.rig import Rig
@@ -63,11 +68,6 @@ from brahma.hil.schema import (
 )
 from brahma.io.counter import CountsUnwrapper
 from brahma.io.dac import DacBoard
-from brahma.io.device_board import (
-    COMMAND_TOPIC,
-    DeviceDac,
-    DeviceQuadrature,
-)
 from brahma.io.driver import LifecycleState
 from brahma.io.encoder import EncoderModel
 from brahma.io.quadrature import QuadratureBoard

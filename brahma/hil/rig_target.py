@@ -42,6 +42,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from brahma.errors import BrahmaError, ConfigError, UsageError
+from brahma.hil.device_board import COMMAND_TOPIC, DeviceLinkError
 from brahma.hil.external import ExternalModeServer, RunControlError
 from brahma.hil.faults import open_link
 from brahma.hil.launcher import TARGET_ID, device_channels, device_process_name, node_ids
@@ -63,7 +64,6 @@ from brahma.hil.schema import BROADCAST, AckStatus, Command, CommandCode, ParamW
 from brahma.hil.target import Target, TargetOptions, TargetResult
 from brahma.hil.target_external import TargetControl
 from brahma.hil.target_params import ParamsFile, load_params_file, param_specs
-from brahma.io.device_board import COMMAND_TOPIC, DeviceLinkError
 from brahma.io.encoder import EncoderModel
 from brahma.io.quadrature import QuadratureBoard
 from brahma.model.params import HandModel, load_hand

@@ -4,9 +4,9 @@ device boards), as a target would drive it."""
 import subprocess
 import tempfile
 
+from brahma.hil.device_board import COMMAND_TOPIC, DeviceDac, DeviceQuadrature
 from brahma.hil.link import Link
 from brahma.hil.schema import Command, CommandCode
-from brahma.io.device_board import COMMAND_TOPIC, DeviceDac, DeviceQuadrature
 
 
 class DeviceNodeProcess:

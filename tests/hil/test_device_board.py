@@ -1,4 +1,4 @@
-"""The target-side device boards (brahma.io.device_board) against a device node running in a
+"""The target-side device boards (brahma.hil.device_board) against a device node running in a
 thread of this process, over a real loopback link: configuration checks, activation, counts,
 the safe state, stale-stream detection and recovery. (test_device_process.py runs the node as
 a separate process.)"""
@@ -10,11 +10,7 @@ import time
 import pytest
 
 from brahma.hil import device_model as dm
-from brahma.hil.device_node import DeviceNode, NodeConfig
-from brahma.hil.link import Link, free_local_port
-from brahma.hil.schema import Command, CommandCode, NodeState
-from brahma.io import DacBoard, DriverConfigError, LifecycleState, QuadratureBoard
-from brahma.io.device_board import (
+from brahma.hil.device_board import (
     COMMAND_TOPIC,
     DeviceCode,
     DeviceDac,
@@ -22,6 +18,10 @@ from brahma.io.device_board import (
     DeviceQuadrature,
     StaleStreamError,
 )
+from brahma.hil.device_node import DeviceNode, NodeConfig
+from brahma.hil.link import Link, free_local_port
+from brahma.hil.schema import Command, CommandCode, NodeState
+from brahma.io import DacBoard, DriverConfigError, LifecycleState, QuadratureBoard
 
 DEADLINE_S = 10.0
 PERIOD_S = 1e-3

@@ -17,11 +17,7 @@ from helpers.device_replay import replies_for
 
 from brahma.errors import ConfigError
 from brahma.hil import device_model as dm
-from brahma.hil.device_node import DeviceNode, NodeConfig
-from brahma.hil.link import Link, free_local_port
-from brahma.hil.schema import Command, CommandCode, DacOut, NodeState, SensorsIn
-from brahma.io.codes import volts_to_code
-from brahma.io.device_board import (
+from brahma.hil.device_board import (
     COMMAND_TOPIC,
     DAC_TOPIC,
     DeviceCode,
@@ -29,6 +25,10 @@ from brahma.io.device_board import (
     DeviceQuadrature,
     sensors_topic,
 )
+from brahma.hil.device_node import DeviceNode, NodeConfig
+from brahma.hil.link import Link, free_local_port
+from brahma.hil.schema import Command, CommandCode, DacOut, NodeState, SensorsIn
+from brahma.io.codes import volts_to_code
 
 DEADLINE_S = 10.0
 PERIOD_S = 1e-3

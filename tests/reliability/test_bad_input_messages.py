@@ -13,6 +13,7 @@ import time
 import pytest
 from reliability_rig import DEADLINE_S, DEVICE_NODE, DeviceProcess, wait_for
 
+from brahma.hil.device_board import COMMAND_TOPIC, DAC_TOPIC, sensors_topic
 from brahma.hil.link import Link
 from brahma.hil.schema import (
     DEFAULT_MAX_BYTES,
@@ -30,7 +31,6 @@ from brahma.hil.schema import (
     encode,
     frame,
 )
-from brahma.io.device_board import COMMAND_TOPIC, DAC_TOPIC, sensors_topic
 
 SENDER = 77  # the node id in the bad messages' headers (sent as raw bytes by this side's link)
 

@@ -17,7 +17,7 @@ unit whose parameters differ from the nominal ones), on the rig's Zenoh link.
 
 It subscribes to the DAC frames on 'dac' (code --channel of each frame) and publishes its
 counter on 'device/<channel>/sensors', heartbeats and status reports. The target reaches it with
-brahma.io.device_board (DeviceDac, DeviceQuadrature). Modes: 'free' runs on the node's own clock
+brahma.hil.device_board (DeviceDac, DeviceQuadrature). Modes: 'free' runs on the node's own clock
 with a watchdog (no DAC frame for --watchdog-s: 0 V); 'lockstep' advances one period per DAC
 frame and answers each with the count for that tick. STOP on 'command' (or SIGTERM) ends the
 run and prints a JSON summary on standard output.

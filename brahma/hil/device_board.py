@@ -3,8 +3,8 @@ H4): `DeviceDac` (an IP220) and `DeviceQuadrature` (an IP-Quadrature). They impl
 ABCs as the simulated and the real boards, so the target cannot tell them apart; a device node
 (`brahma device`, `brahma.hil.device_node`) on the other side plays the motor and its encoder.
 
-This module imports the link (`brahma.hil`), one layer up: the link is this backend's wire, as a
-bus library is a real board's.
+It lives in `brahma.hil`, not with the other boards in `brahma.io`, because its wire is the
+HIL link: `brahma.io` stays free of the layers above it.
 
 Protocol (rig key prefix `brahma/<rig>/`; bodies of `brahma.hil.schema`):
   DAC_TOPIC "dac"                   target -> devices: DacOut with the whole IP220 image
