@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import sys
 import threading
 from dataclasses import dataclass
@@ -67,6 +66,7 @@ from brahma.hil.schema import (
 from brahma.hil.servo_node import ServoNode, ServoNodeState
 from brahma.logs import RunLogWriter
 from brahma.rt.params import ParameterError, ParamServer, ParamSpec, validate
+from brahma.rt.signals import stop_on_signals
 from brahma.rt.taps import TapSet
 from brahma.rt.timing import now_ns
 
@@ -355,22 +355,18 @@ class ControllerNode:
 
 def serve(node: ControllerNode, ready_timeout_s: float = 30.0, out: TextIO = sys.stdout) -> int:
     """Run `node` in this process: READY line, run until it ends, summary line; exit code."""
-    stop = threading.Event()
-    previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGTERM,
-                                                                     signal.SIGINT)}
     try:
-        if not node.wait_ready(ready_timeout_s):
-            print(json.dumps({"ready": False, "error": f"no peer connected within "
-                              f"{ready_timeout_s} s (is the target at "
-                              f"{list(node.config.connect)}?)"}), file=out, flush=True)
-            return 2
-        print(json.dumps({"ready": True, "node_id": node.link.node_id,
-                          "listen": list(node.config.listen), "pid": os.getpid()}),
-              file=out, flush=True)
-        code = node.run(stop)
-        print(json.dumps(node.summary()), file=out, flush=True)
-        return code
+        with stop_on_signals() as stop:
+            if not node.wait_ready(ready_timeout_s):
+                print(json.dumps({"ready": False, "error": f"no peer connected within "
+                                  f"{ready_timeout_s} s (is the target at "
+                                  f"{list(node.config.connect)}?)"}), file=out, flush=True)
+                return 2
+            print(json.dumps({"ready": True, "node_id": node.link.node_id,
+                              "listen": list(node.config.listen), "pid": os.getpid()}),
+                  file=out, flush=True)
+            code = node.run(stop)
+            print(json.dumps(node.summary()), file=out, flush=True)
+            return code
     finally:
-        for s, h in previous.items():
-            signal.signal(s, h)
         node.close()

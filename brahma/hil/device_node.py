@@ -44,7 +44,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import signal
 import sys
 import threading
 import time
@@ -80,6 +79,7 @@ from brahma.hil.schema import (
 )
 from brahma.io.counter import to_signed
 from brahma.io.dac import DacBoard
+from brahma.rt.signals import stop_on_signals
 from brahma.rt.stats import TimingRecorder
 from brahma.rt.timing import now_ns, wait_until
 
@@ -507,19 +507,15 @@ def serve(model: dm.DeviceModel | Sequence[dm.DeviceModel],
     """Run a device node in this process until STOP, SIGTERM/SIGINT or the idle timeout, then
     print its summary as one JSON line on `out`; returns the exit code. `model`, `state`: as
     for `DeviceNode`."""
-    stop = threading.Event()
     node = DeviceNode(model, state, config)
-    previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGTERM,
-                                                                     signal.SIGINT)}
     try:
-        axes = "; ".join(a.describe() for a in node.axes)
-        print(f"brahma device: node {config.node_id}, {config.mode} mode, period "
-              f"{config.period_s * 1e3:g} ms, {axes}; listen {list(config.listen)}, connect "
-              f"{list(config.connect)}", file=sys.stderr, flush=True)
-        code = node.run(stop)
-        print(json.dumps(node.summary()), file=out, flush=True)
-        return code
+        with stop_on_signals() as stop:
+            axes = "; ".join(a.describe() for a in node.axes)
+            print(f"brahma device: node {config.node_id}, {config.mode} mode, period "
+                  f"{config.period_s * 1e3:g} ms, {axes}; listen {list(config.listen)}, "
+                  f"connect {list(config.connect)}", file=sys.stderr, flush=True)
+            code = node.run(stop)
+            print(json.dumps(node.summary()), file=out, flush=True)
+            return code
     finally:
-        for s, h in previous.items():
-            signal.signal(s, h)
         node.close()
