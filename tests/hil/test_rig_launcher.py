@@ -4,6 +4,7 @@ with short-lived stand-in processes; the real rigs run in test_rig_run.py."""
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from dataclasses import replace
@@ -181,13 +182,23 @@ def test_a_missing_ready_line_times_out_naming_the_node(tmp_path):
         Launcher(plan).start()
 
 
+def _stand_in_ready(plan, name):
+    """`name` prints READY and stays up."""
+    return _stand_in(plan, name, "import json, time; print(json.dumps({'ready': True}), "
+                     "flush=True); time.sleep(30)")
+
+
+def _stand_in_target_not_ready(plan, error, missing):
+    """The target reports that `missing` did not come up, with `error`."""
+    line = json.dumps({"ready": False, "error": error, "missing": missing})
+    return _stand_in(plan, "target", f"print({line!r}, flush=True)")
+
+
 def test_the_target_blames_the_missing_node(tmp_path):
     plan = plan_rig(load_rig("classical"), tmp_path, LaunchOptions(token="t", grace_s=1.0))
-    plan = _stand_in(plan, "controller", "import json, time; print(json.dumps({'ready': True})"
-                     ", flush=True); time.sleep(30)")
-    plan = _stand_in(plan, "target", "import json; print(json.dumps({'ready': False, "
-                     "'error': 'controller node did not answer a ping', "
-                     "'missing': ['controller']}), flush=True)")
+    plan = _stand_in_ready(plan, "controller")
+    plan = _stand_in_target_not_ready(plan, "controller node did not answer a ping",
+                                      ["controller"])
     with pytest.raises(LaunchError, match=r"node\(s\) \['controller'\] did not come up"):
         Launcher(plan).start()
 
@@ -195,13 +206,11 @@ def test_the_target_blames_the_missing_node(tmp_path):
 def test_a_device_node_missing_on_several_channels_is_named_once(tmp_path):
     """The target names the node of each silent channel: one 4-channel node, named once."""
     plan = plan_rig(load_rig("prototyping"), tmp_path, LaunchOptions(token="t", grace_s=1.0))
-    plan = _stand_in(plan, "controller", "import json, time; print(json.dumps({'ready': True})"
-                     ", flush=True); time.sleep(30)")
+    plan = _stand_in_ready(plan, "controller")
     plan = _stand_in(plan, "drive_IV", "import sys, time; print('no counts', file=sys.stderr, "
                      "flush=True); time.sleep(30)")
-    plan = _stand_in(plan, "target", "import json; print(json.dumps({'ready': False, "
-                     "'error': 'no counts on channel(s) 0, 1, 2, 3', "
-                     "'missing': ['drive_IV'] * 4}), flush=True)")
+    plan = _stand_in_target_not_ready(plan, "no counts on channel(s) 0, 1, 2, 3",
+                                      ["drive_IV"] * 4)
     with pytest.raises(LaunchError) as exc:
         Launcher(plan).start()
     msg = str(exc.value)
