@@ -16,13 +16,14 @@ import argparse
 import json
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 from websockets.sync.client import connect as ws_connect
 
-from brahma.hil.demo_target import DemoTargetProcess, ReadyProcess
-from brahma.hil.link import free_local_port
+from brahma.hil.spawn import ReadyProcess
 from brahma.host.client import ExternalModeClient
+from brahma.wire.link import free_local_port
 
 TOKEN = "bench-token"
 
@@ -88,6 +89,9 @@ def page_writes(url: str, n: int) -> list[float]:
 
 
 def main() -> int:
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from helpers.demo_target import DemoTargetProcess  # test scaffolding, in tests/helpers
+
     p = argparse.ArgumentParser(description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--seconds", type=float, default=10.0, help="page-rate measurement length")

@@ -23,9 +23,9 @@ import numpy as np
 
 from brahma.hil import device_model as dm
 from brahma.hil.device_board import COMMAND_TOPIC, DeviceDac, DeviceQuadrature, sensors_topic
-from brahma.hil.link import Link, free_local_port
-from brahma.hil.schema import Command, CommandCode
 from brahma.io.codes import volts_to_code
+from brahma.wire.link import Link, free_local_port
+from brahma.wire.schema import Command, CommandCode
 
 
 def percentiles_us(samples_s: np.ndarray) -> tuple[float, float, float, float]:

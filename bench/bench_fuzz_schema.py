@@ -21,7 +21,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from brahma.hil import schema as sch
+from brahma.wire import schema as sch
 
 
 def valid_messages(rng: random.Random, n: int) -> list[sch.Message]:

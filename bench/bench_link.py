@@ -3,7 +3,7 @@ and the schema's encode/decode cost.
 
     .venv/bin/python bench/bench_link.py [--seconds 10] [--max-rate-n 5000] [--flood-s 2]
 
-The other process is `python -m brahma.hil.linkpeer` (a scripted device node: it answers each
+The other process is `python -m helpers.link_peer` (a scripted device node: it answers each
 DacOut with a SensorsIn in its Zenoh callback, and answers pings). Measured here:
 - ping/pong round trip, at 250 Hz (one ping per 4 ms, none waited for) and at max rate (closed
   loop: the next ping when the pong is back);
@@ -28,9 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from brahma.hil.link import Link, free_local_port
-from brahma.hil.linkstats import LatencyRecorder
-from brahma.hil.schema import (
+from brahma.wire.link import Link, free_local_port
+from brahma.wire.schema import (
     Command,
     CommandCode,
     DacOut,
@@ -42,6 +41,7 @@ from brahma.hil.schema import (
     decode,
     encode,
 )
+from brahma.wire.stats import LatencyRecorder
 
 ROOT = Path(__file__).resolve().parent.parent
 PEER = 2
@@ -50,9 +50,9 @@ CODES = tuple(range(0, 4096, 256))  # 16 DAC channels
 
 
 def start_peer(my_port: int) -> subprocess.Popen[str]:
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    env = dict(os.environ, PYTHONPATH=str(ROOT / "tests"))
     return subprocess.Popen(
-        [sys.executable, "-m", "brahma.hil.linkpeer", "--node", str(PEER), "--rig", "bench",
+        [sys.executable, "-m", "helpers.link_peer", "--node", str(PEER), "--rig", "bench",
          "--listen", f"tcp/127.0.0.1:{free_local_port()}",
          "--connect", f"tcp/127.0.0.1:{my_port}", "--idle-timeout-s", "600"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT, env=env)

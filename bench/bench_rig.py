@@ -28,6 +28,7 @@ from pathlib import Path
 
 from brahma.hil.launcher import Launcher, LaunchOptions, plan_rig
 from brahma.hil.rig import load_rig
+from brahma.host.client import ExternalModeClient
 from brahma.logs import read_log
 
 CLK_TCK = os.sysconf("SC_CLK_TCK")
@@ -61,7 +62,7 @@ def main() -> int:
                          rt=not args.no_rt, degrade=not args.stop, grace_s=3.0,
                          status_every_s=0)
     plan = plan_rig(load_rig(args.rig), run_dir, opts)
-    launcher = Launcher(plan, out=io.StringIO())
+    launcher = Launcher(plan, out=io.StringIO(), connect=ExternalModeClient.connect)
     t0 = time.monotonic()
     launcher.start()
     started = time.monotonic() - t0

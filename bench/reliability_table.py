@@ -37,7 +37,7 @@ GROUP_TITLES = {"fault": "Faults", "bad input": "Bad input", "access": "Access c
 INJECT_DOC = """\
 ## Injecting faults
 
-`brahma.hil.faults` injects link faults on the publish side of a node (`FaultyLink`, or
+`brahma.wire.faults` injects link faults on the publish side of a node (`FaultyLink`, or
 `open_link(..., inject=SPEC)`; `set_faults` changes them mid-run) and freezes or kills node
 processes (`pause` / `resume` / `paused` = SIGSTOP / SIGCONT, `kill` = SIGKILL). The spec
 string, e.g. `drop=0.1,delay=5ms,jitter=2ms,dup=0.01,reorder=0.05,seed=1`:

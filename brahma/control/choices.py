@@ -12,3 +12,6 @@ THESIS_EIGENVALUE_SETS = MappingProxyType({
     "set2": "-40x12,-50x12,-60x12",
     "set3": "-60x12,-70x12,-80x12",
 })
+
+# the reference generator's signals (`brahma.control.references.reference_value`)
+REFERENCE_KINDS = ("step", "pulse", "sine", "zero")

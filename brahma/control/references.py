@@ -19,6 +19,9 @@ from typing import Literal, NamedTuple
 
 import numpy as np
 
+from brahma.control.choices import REFERENCE_KINDS
+from brahma.errors import ConfigError
+
 
 class Motion(NamedTuple):
     position: np.ndarray
@@ -104,3 +107,22 @@ def sigmoid(t, theta0, theta1, duration: float, t0: float = 0.0,
         raise ValueError(f"kind must be 'cubic' or 'quintic', got {kind!r}")
     return _polynomial_move(t, theta0, theta1, duration, t0,
                             _CUBIC if kind == "cubic" else _QUINTIC)
+
+
+def reference_value(kind: str, amplitude: np.ndarray, t: float, *, t0: float, period: float,
+                    duty: float, omega: float) -> np.ndarray:
+    """theta_ref(t) (rad, one per joint):
+    step   amplitude for t >= t0 (Eq. 4.17);
+    pulse  amplitude during the first duty*period of each period from t0 (the Appendix C
+           pulse generator);
+    sine   the half-wave sine max(0, amplitude sin(omega (t - t0))) of §4.7/§5;
+    zero   0 (hold the rest position)."""
+    if kind == "step":
+        return step(t, amplitude, t0)
+    if kind == "pulse":
+        return pulse(t, amplitude, period, duty, t0)
+    if kind == "sine":
+        return half_wave_sine(t, amplitude, omega, t0).position
+    if kind == "zero":
+        return np.zeros(np.shape(amplitude))
+    raise ConfigError(f"reference: expected one of {', '.join(REFERENCE_KINDS)}, got {kind!r}")

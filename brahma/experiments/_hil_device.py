@@ -24,9 +24,9 @@ import numpy as np
 
 from brahma.hil import device_model as dm
 from brahma.hil.device_board import COMMAND_TOPIC, DeviceDac, DeviceQuadrature, sensors_topic
-from brahma.hil.link import Link, free_local_port
-from brahma.hil.schema import Command, CommandCode, SensorsIn
 from brahma.model.params import HandModel
+from brahma.wire.link import Link, free_local_port
+from brahma.wire.schema import Command, CommandCode, SensorsIn
 
 START_TIMEOUT_S = 30.0
 TARGET_NODE_ID = 1

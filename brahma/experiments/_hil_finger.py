@@ -35,13 +35,13 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from brahma.blocks.plant_node import PlantNode, PlantNodeState
+from brahma.blocks.servo_node import ServoNode, ServoNodeState
+from brahma.blocks.sim_boards import SimBoardSet
+from brahma.control.design import GainDesign, design_gain
 from brahma.errors import BrahmaError
 from brahma.experiments._hil_device import DeviceProcess, DeviceSpec
-from brahma.hil.boards import SimBoardSet
 from brahma.hil.device_board import DeviceDac, DeviceQuadrature
-from brahma.hil.gain import GainDesign, design_gain
-from brahma.hil.plant_node import PlantNode, PlantNodeState
-from brahma.hil.servo_node import ServoNode, ServoNodeState
 from brahma.io.codes import IP_BIPOLAR_10V_12BIT
 from brahma.io.counter import CountsUnwrapper
 from brahma.io.encoder import EncoderModel

@@ -23,10 +23,10 @@ from typing import Any
 
 import numpy as np
 
+from brahma.blocks.sim_boards import SimBoardSet
 from brahma.control.appendix_c import AppendixCServo, AppendixCState, reduced_motor
 from brahma.experiments._control_appendix_c import motor_parameters
 from brahma.experiments._hil_device import DeviceProcess, DeviceSpec
-from brahma.hil.boards import SimBoardSet
 from brahma.hil.device_board import DeviceDac, DeviceQuadrature
 from brahma.io.codes import IP_BIPOLAR_10V_12BIT
 from brahma.io.counter import CountsUnwrapper

@@ -1,12 +1,12 @@
 """Boards whose channels are served by device nodes over the HIL link (spec §0 hybrid HIL, §7 H2,
 H4): `DeviceDac` (an IP220) and `DeviceQuadrature` (an IP-Quadrature). They implement the same
 ABCs as the simulated and the real boards, so the target cannot tell them apart; a device node
-(`brahma device`, `brahma.hil.device_node`) on the other side plays the motor and its encoder.
+(`brahma device`, `brahma.hil.nodes.device`) on the other side plays the motor and its encoder.
 
 It lives in `brahma.hil`, not with the other boards in `brahma.io`, because its wire is the
 HIL link: `brahma.io` stays free of the layers above it.
 
-Protocol (rig key prefix `brahma/<rig>/`; bodies of `brahma.hil.schema`):
+Protocol (rig key prefix `brahma/<rig>/`; bodies of `brahma.wire.schema`):
   DAC_TOPIC "dac"                   target -> devices: DacOut with the whole IP220 image
                                     (16 codes); device K drives its motor from code K. Tick:
                                     the target's period index. A frame with a negative tick is a
@@ -44,13 +44,13 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from brahma.hil.link import Inbox, Link, LinkError
-from brahma.hil.schema import DacOut, Heartbeat, Message, SensorsIn, Status
 from brahma.io.counter import to_register
 from brahma.io.dac import DacBoard
 from brahma.io.driver import LifecycleState
 from brahma.io.errors import DriverConfigError, IoError
 from brahma.io.quadrature import QuadratureBoard
+from brahma.wire.link import Inbox, Link, LinkError
+from brahma.wire.schema import DacOut, Heartbeat, Message, SensorsIn, Status
 
 DAC_TOPIC = "dac"
 COMMAND_TOPIC = "command"

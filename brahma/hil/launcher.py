@@ -9,12 +9,15 @@ docs/rig.md).
 
 Processes (one per rig node, named as the node; a device node serving several joints is one
 process serving all their channels, like a multi-axis drive):
-    target      python -m brahma.hil.rig_target     listens on its endpoint; External Mode on it
+    target      python -m brahma.hil.nodes.target     listens on its endpoint; External Mode on it
     controller  brahma controller                   connects to the target
     device      brahma device --channel K ...       connects to the target (one --channel per
                                                     joint it serves: the joint's DAC channel)
     host        brahma dashboard                    HTTP on the host node's endpoint port
                                                     (not started when headless)
+(the `brahma X` ones run as `python -m brahma.host.node_command X`: only that command's module
+is imported). `Launcher(plan, connect=ExternalModeClient.connect)` gives `connect_client`, the
+launcher's client of the target (the factory comes from the host layer, above this one).
 Endpoints "tcp/127.0.0.1:auto" get a free port at launch (`resolve_endpoints`). Node ids:
 target 1, controller 2, device node 16 + its lowest channel (`node_ids`; distinct, since a
 channel belongs to one node).
@@ -48,10 +51,19 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from brahma.errors import BrahmaError, ConfigError
-from brahma.hil.rig import Rig
+from brahma.hil.rig import (
+    TARGET_ID,
+    Rig,
+    device_nodes,
+    node_ids,
+    target_name,
+)
 
-TARGET_ID, CONTROLLER_ID, DEVICE_ID_BASE = 1, 2, 16
-DAC_CHANNELS = 16  # one IP220: the device channels are the first board's
+# runs one `brahma` command with only its module imported (a process, not an import: the
+# host layer is above this one)
+NODE_COMMAND = "brahma.host.node_command"
+# (endpoint, token, *, rig, timeout_s) -> a client with close(): ExternalModeClient.connect
+ClientFactory = Callable[..., Any]
 
 
 class LaunchError(BrahmaError):
@@ -74,12 +86,12 @@ class LaunchOptions:
     grace_s: float = 5.0
     device_mode: str = "free"
     stale_after: int = 50  # on-time target ticks without a device sample: stale stream
-    max_lag_ms: float = 100.0  # the target's lag guard (remote_io.LagGuard; 0: none)
+    max_lag_ms: float = 100.0  # the target's lag guard (watchdog.LagGuard; 0: none)
     device_idle_timeout_s: float = 5.0  # after the start-up allowance (ready_timeout_s)
     params: Path | None = None
     hand: Path | None = None
     trace: bool = False
-    inject: str | None = None  # link faults (brahma.hil.faults spec) for target and controller
+    inject: str | None = None  # link faults (brahma.wire.faults spec) for target and controller
     extra: dict[str, tuple[str, ...]] = field(default_factory=dict)  # name -> extra args
 
 
@@ -126,38 +138,6 @@ class RigPlan:
 
 # ----------------------------------------------------------------------------- wiring
 
-def device_channels(rig: Rig) -> dict[str, int]:
-    """Physical joint -> device channel: its DAC channel, the joint's index in the rig."""
-    out = {}
-    for j in rig.physical_joints():
-        k = rig.joint_names.index(j)
-        if k >= DAC_CHANNELS:
-            raise ConfigError(f"joint {j} (channel {k}) is on a second IP220; device nodes serve "
-                              f"the first board's channels 0..{DAC_CHANNELS - 1} only")
-        out[j] = k
-    return out
-
-
-def device_nodes(rig: Rig) -> dict[str, dict[str, int]]:
-    """Device node -> its physical joints and their channels ({joint: channel}, in joint
-    order): what one device process serves."""
-    out: dict[str, dict[str, int]] = {}
-    for joint, channel in device_channels(rig).items():
-        out.setdefault(rig.provider(joint), {})[joint] = channel
-    return out
-
-
-def node_ids(rig: Rig) -> dict[str, int]:
-    """Link node id of each process name: target 1, controller node 2, device node 16 + its
-    lowest channel."""
-    ids = {target_name(rig): TARGET_ID}
-    if rig.controller != target_name(rig):
-        ids[rig.controller] = CONTROLLER_ID
-    for node, served in device_nodes(rig).items():
-        ids[node] = DEVICE_ID_BASE + min(served.values())
-    return ids
-
-
 def device_substep_s(joint: str, hand: Path | None = None) -> float:
     """The largest of 100, 50, 25, 12.5 us that the device model accepts for the finger load of
     `joint` (a light distal link makes the coupling mode fast: `brahma.hil.device_model`)."""
@@ -174,15 +154,6 @@ def device_substep_s(joint: str, hand: Path | None = None) -> float:
             continue
     raise ConfigError(f"joint {joint}: the device model resolves its finger load at no substep "
                       "down to 12.5 us")
-
-
-def target_name(rig: Rig) -> str:
-    return rig.nodes_of("target")[0].name
-
-
-def device_process_name(rig: Rig, joint: str) -> str:
-    """The process serving `joint`'s actuator: its device node's (one process per node)."""
-    return rig.provider(joint)
 
 
 def port_of(endpoint: str) -> int:
@@ -229,7 +200,7 @@ def plan_rig(rig: Rig, run_dir: Path, options: LaunchOptions) -> RigPlan:
     target_ep = endpoints[tname]
     o = options
     procs: list[ProcessSpec] = []
-    targs = [*py, "brahma.hil.rig_target", "--rig", rig_arg, f"--token={o.token}",
+    targs = [*py, "brahma.hil.nodes.target", "--rig", rig_arg, f"--token={o.token}",
              "--listen", target_ep, "--log", str(run_dir / "target.mcap"),
              "--status-every", f"{o.status_every_s:g}", "--ready-timeout-s",
              f"{o.ready_timeout_s:g}", "--sync-wait-s", f"{o.sync_wait_s:g}",
@@ -246,7 +217,7 @@ def plan_rig(rig: Rig, run_dir: Path, options: LaunchOptions) -> RigPlan:
     targs += ["--inject", o.inject] if o.inject else []
     procs.append(ProcessSpec(tname, tname, "target", TARGET_ID, target_ep,
                              (*targs, *o.extra.get(tname, ()))))
-    cli = (*py, "brahma.hil.launcher")  # one command module only: `node_command`
+    cli = (*py, NODE_COMMAND)
     if rig.controller != tname:
         c = rig.controller
         cargs = [*cli, "controller", "--rig", rig_arg, "--node-id", str(ids[c]),
@@ -446,14 +417,16 @@ class Launcher:
 
     def __init__(self, plan: RigPlan, out: TextIO | None = None,
                  progress: Callable[[Launcher], None] | None = None,
-                 progress_every_s: float = 1.0) -> None:
+                 progress_every_s: float = 1.0,
+                 connect: ClientFactory | None = None) -> None:
         self.plan = plan
+        self.connect = connect  # for `connect_client`
         self.out = out or sys.stderr
         self.progress, self.progress_every_s = progress, progress_every_s
         self.nodes: dict[str, NodeProcess] = {}
         self.events: list[str] = []
         self._stopped = False
-        self.client = None  # ExternalModeClient once started
+        self.client: Any = None  # the client of `connect_client` once connected
 
     # ---- start
     def start(self) -> None:
@@ -508,13 +481,15 @@ class Launcher:
                               for s in p.processes]}
 
     def connect_client(self, timeout_s: float = 10.0) -> Any:
-        """The launcher's External Mode client of the target (start, status)."""
-        from brahma.host.client import ExternalModeClient
+        """The launcher's External Mode client of the target (status, parameters), made by
+        the `connect` factory (`Launcher(plan, connect=ExternalModeClient.connect)`); closed
+        by `stop`."""
+        if self.connect is None:
+            raise LaunchError("this launcher has no client factory: Launcher(plan, "
+                              "connect=ExternalModeClient.connect)")
         if self.client is None:
-            self.client = ExternalModeClient.connect(self.plan.target.endpoint,
-                                                     self.plan.options.token,
-                                                     rig=self.plan.rig.name,
-                                                     timeout_s=timeout_s)
+            self.client = self.connect(self.plan.target.endpoint, self.plan.options.token,
+                                       rig=self.plan.rig.name, timeout_s=timeout_s)
             self.client.timeout_s = 1.0  # progress must not hold up the supervision
         return self.client
 
@@ -607,29 +582,3 @@ def kill_process(node: NodeProcess, sig: int = signal.SIGKILL) -> None:
 def summarize_codes(outcome: Outcome, specs: Sequence[ProcessSpec]) -> list[str]:
     return [f"{s.name:<20} {s.role:<10} {describe_exit(outcome.exit_codes.get(s.name))}"
             for s in specs]
-
-
-def node_command(argv: Sequence[str]) -> int:
-    """`python -m brahma.hil.launcher COMMAND ARGS...`: run one `brahma` subcommand with only its
-    own module imported and its own parser built (the full CLI builds every command's parser,
-    reading their constants from several module sources); errors are printed as `brahma`
-    prints them."""
-    import argparse
-    import importlib
-
-    if not argv:
-        print("usage: python -m brahma.hil.launcher COMMAND [ARGS...]", file=sys.stderr)
-        return 2
-    module = importlib.import_module(f"brahma.host.commands.{argv[0]}")
-    parser = argparse.ArgumentParser(prog="brahma")
-    module.register(parser.add_subparsers(dest="command"))
-    args = parser.parse_args(list(argv))
-    try:
-        return int(args.func(args) or 0)
-    except BrahmaError as exc:
-        print(f"brahma {args.command}: error: {exc}", file=sys.stderr)
-        return 2
-
-
-if __name__ == "__main__":
-    sys.exit(node_command(sys.argv[1:]))

@@ -233,3 +233,50 @@ def load_rig(name_or_path: str | Path) -> Rig:
         raise ConfigError(f"rig {text!r}: no such file, and not a bundled rig "
                           f"({', '.join(bundled_rigs())})")
     return parse_rig(read_toml(path, "rig file"), path)
+
+
+# ----------------------------------------------------------------------------- topology
+
+TARGET_ID, CONTROLLER_ID, DEVICE_ID_BASE = 1, 2, 16
+DAC_CHANNELS = 16  # one IP220: the device channels are the first board's
+
+
+def device_channels(rig: Rig) -> dict[str, int]:
+    """Physical joint -> device channel: its DAC channel, the joint's index in the rig."""
+    out = {}
+    for j in rig.physical_joints():
+        k = rig.joint_names.index(j)
+        if k >= DAC_CHANNELS:
+            raise ConfigError(f"joint {j} (channel {k}) is on a second IP220; device nodes serve "
+                              f"the first board's channels 0..{DAC_CHANNELS - 1} only")
+        out[j] = k
+    return out
+
+
+def device_nodes(rig: Rig) -> dict[str, dict[str, int]]:
+    """Device node -> its physical joints and their channels ({joint: channel}, in joint
+    order): what one device process serves."""
+    out: dict[str, dict[str, int]] = {}
+    for joint, channel in device_channels(rig).items():
+        out.setdefault(rig.provider(joint), {})[joint] = channel
+    return out
+
+
+def node_ids(rig: Rig) -> dict[str, int]:
+    """Link node id of each process name: target 1, controller node 2, device node 16 + its
+    lowest channel."""
+    ids = {target_name(rig): TARGET_ID}
+    if rig.controller != target_name(rig):
+        ids[rig.controller] = CONTROLLER_ID
+    for node, served in device_nodes(rig).items():
+        ids[node] = DEVICE_ID_BASE + min(served.values())
+    return ids
+
+
+def target_name(rig: Rig) -> str:
+    return rig.nodes_of("target")[0].name
+
+
+def device_process_name(rig: Rig, joint: str) -> str:
+    """The process serving `joint`'s actuator: its device node's (one process per node)."""
+    return rig.provider(joint)

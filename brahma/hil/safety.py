@@ -185,17 +185,12 @@ class SafetyTask:
             raise SafetyStopError(trip)
 
 
-def controller_source(controller: Any) -> Source:
-    """(theta, u) of a target's controller task: the in-process `ControllerTask` (its servo
-    state's measured angles and commands) or the rig's `RemoteController` (the angles its
-    counts mean and the voltages on the pins)."""
-    state = getattr(controller, "state", None)
-    if state is not None and hasattr(state, "theta") and hasattr(state, "u"):
-        return lambda: (state.theta, state.u)
-    if hasattr(controller, "measured") and hasattr(controller, "command"):
-        return lambda: (controller.measured, controller.command)
-    raise ConfigError(f"safety: cannot read angles and commands of a "
-                      f"{type(controller).__name__}")
+def controller_source(target: Any) -> Source:
+    """(theta, u) of a target's controller block: the angles it measured and its commands (the
+    local servo's, or for the rig's `RemoteController` the angles its counts mean and the
+    voltages on the pins; the same ports)."""
+    theta, u = target.signal("measured_angle"), target.signal("command")
+    return lambda: (theta, u)
 
 
 def hook_target(target: Any, **options: Any) -> SafetyTask:
@@ -204,6 +199,6 @@ def hook_target(target: Any, **options: Any) -> SafetyTask:
     and commands, at the controller's rate. `options` are SafetyLimits fields (margin,
     motor_angle_max, frozen_periods, ...)."""
     limits = SafetyLimits.from_hand(target.hand, target.joint_names, **options)
-    task = SafetyTask(limits, controller_source(target.controller_task))
+    task = SafetyTask(limits, controller_source(target))
     target.executive.add_task(task, divisor=target.scenario.controller_divisor)
     return task

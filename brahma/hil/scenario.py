@@ -14,12 +14,20 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from brahma.control import references
+from brahma.blocks.reference import reference_of
+from brahma.control.references import reference_value
 from brahma.errors import ConfigError
 from brahma.hil.scenario_choices import INTEGRATORS, REFERENCE_KINDS
+
+__all__ = ["EQ_4_17_FINGERS", "EQ_4_17_STEPS", "REFERENCE_KINDS", "Scenario", "reference_of",
+           "reference_value", "scenario_for", "step_amplitudes"]
+
+if TYPE_CHECKING:
+    from brahma.hil.rig import Rig
 
 # Eq. 4.17, rad, one per joint in the order III theta3..theta6, IV theta3..theta6, V theta3..theta6
 # (read from a mangled print; 0.31 and 0.61 are the uncertain entries, spec §4).
@@ -39,25 +47,6 @@ def step_amplitudes(joint_names: Sequence[str]) -> np.ndarray:
     return out
 
 
-def reference_value(kind: str, amplitude: np.ndarray, t: float, *, t0: float, period: float,
-                    duty: float, omega: float) -> np.ndarray:
-    """theta_ref(t) (rad, one per joint):
-    step   amplitude for t >= t0 (Eq. 4.17);
-    pulse  amplitude during the first duty*period of each period from t0 (the Appendix C
-           pulse generator);
-    sine   the half-wave sine max(0, amplitude sin(omega (t - t0))) of §4.7/§5;
-    zero   0 (hold the rest position)."""
-    if kind == "step":
-        return references.step(t, amplitude, t0)
-    if kind == "pulse":
-        return references.pulse(t, amplitude, period, duty, t0)
-    if kind == "sine":
-        return references.half_wave_sine(t, amplitude, omega, t0).position
-    if kind == "zero":
-        return np.zeros(np.shape(amplitude))
-    raise ConfigError(f"reference: expected one of {', '.join(REFERENCE_KINDS)}, got {kind!r}")
-
-
 @dataclass(frozen=True)
 class Scenario:
     """What the target runs. Defaults: the thesis's 3-finger servo experiment (module doc).
@@ -71,7 +60,7 @@ class Scenario:
         None = Eq. 4.17 per joint (`step_amplitudes`).
     integrator, substeps: the plant's fixed-step method and substeps per base tick (None: the
         smallest count that keeps an explicit method inside its stability region, see
-        `brahma.hil.plant_node.stable_substeps`). Default "imex_midpoint", the integrator
+        `brahma.blocks.plant_node.stable_substeps`). Default "imex_midpoint", the integrator
         study's recommendation for the real-time loop (`brahma reproduce integrators`): one
         model evaluation per 1 ms step, stable on the flexible coupling; in the default
         closed loop it stays within 1e-3 rad of RK4 with 20 substeps.
@@ -131,3 +120,10 @@ class Scenario:
     def controller_period_s(self) -> float:
         """Ts of the discrete controller: 4 ms by default (Appendix C)."""
         return self.controller_divisor / self.base_rate_hz
+
+
+def scenario_for(rig: Rig, **choices: Any) -> Scenario:
+    """The target's scenario for `rig` (fingers, coupling, rates; other choices by keyword)."""
+    return Scenario(fingers=",".join(rig.fingers), coupling=rig.coupling,
+                    base_rate_hz=float(rig.base_hz), controller_divisor=rig.controller_divisor,
+                    **choices)

@@ -3,7 +3,9 @@ re-exports them, and the `brahma target` parser shows them as choices."""
 
 from __future__ import annotations
 
+from brahma.control.choices import REFERENCE_KINDS
 from brahma.sim.choices import METHODS
 
-REFERENCE_KINDS = ("step", "pulse", "sine", "zero")
+__all__ = ["INTEGRATORS", "REFERENCE_KINDS"]
+
 INTEGRATORS = METHODS  # the fixed-step methods of brahma.sim.integrators

@@ -1,10 +1,13 @@
-"""The target process (spec §5.3-5.4, §6): plant and controller in real time on the executive,
-with the simulated boards between them, the parameter server, taps, the run log and the trace.
+"""The target (spec §5.3-5.4, §6): plant and controller in real time on the executive, with
+the simulated boards between them, the parameter server, taps, the run log and the trace. The
+loop is a diagram of blocks (`brahma.blocks`, docs/architecture.md), in two tasks:
 
     plant task (every base tick, 1 kHz)            controller task (every 4th tick, 250 Hz)
-      volts = DAC pins  (IP220)                       counts = counters (IP-Quadrature)
-      x += one fixed step with volts held             codes  = ServoNode(counts, theta_ref)
-      encoder shafts = motor angles                   DAC    = codes
+      pins     volts = DAC pins (IP220)               reference   theta_ref(t)
+      plant    x += one fixed step with volts held    counters    counts (IP-Quadrature)
+      shafts   encoder shafts = motor angles          controller  codes = servo(counts, theta_ref)
+                                                      dac         DAC = codes
+The controller block may be another with the same ports (the rig's remote controller).
 In synchronous mode (default) both run in one thread, the controller first at its ticks, so it
 reads the counts of the state at its own tick and its voltage acts over the next steps. In
 multi-task mode each is a thread with its own period (§6): which one runs first when both are
@@ -32,13 +35,19 @@ from typing import Any, TextIO
 import numpy as np
 
 from brahma import __version__
-from brahma.hil.boards import SimBoardSet
-from brahma.hil.gain import GainDesign, design_gain
+from brahma.blocks.block import Block
+from brahma.blocks.boards import BoardSet, CounterRead, DacPins, DacWrite, EncoderShafts
+from brahma.blocks.diagram import DiagramBuilder
+from brahma.blocks.plant import PlantBlock
+from brahma.blocks.plant_node import PlantNode, PlantNodeState
+from brahma.blocks.reference import ReferenceBlock
+from brahma.blocks.servo import ServoBlock
+from brahma.blocks.servo_node import ServoNode
+from brahma.blocks.sim_boards import SimBoardSet
+from brahma.control.design import GainDesign, design_gain
 from brahma.hil.logpump import LogPump
-from brahma.hil.plant_node import PlantNode, PlantNodeState
-from brahma.hil.scenario import Scenario, reference_value
-from brahma.hil.servo_node import ServoNode, ServoNodeState
-from brahma.hil.target_params import ParamSchedule, ParamsFile, default_values, param_specs
+from brahma.hil.scenario import Scenario
+from brahma.hil.target_params import ParamSchedule, ParamsFile, default_values
 from brahma.logs import RunLogWriter
 from brahma.model.params import HandModel, load_hand
 from brahma.model.plant import build_plant
@@ -48,35 +57,24 @@ from brahma.rt import (
     ExecutiveConfig,
     FunctionTask,
     LagSummary,
-    Mailbox,
     OverrunPolicy,
-    ParamServer,
     RtSettings,
     RunResult,
     RunStatus,
     Tap,
-    TapSet,
     Task,
 )
 from brahma.rt.rtsetup import ThreadRestore, apply_thread, restore_thread
 
 PLANT_TAPS = ("joint_angle", "motor_angle", "voltage", "motor_torque")
 CONTROLLER_TAPS = ("reference", "measured_angle", "error", "command", "dac_code", "counts")
-TAP_UNITS = {"joint_angle": "rad", "motor_angle": "rad", "voltage": "V", "motor_torque": "N*m",
-             "reference": "rad", "measured_angle": "rad", "error": "rad", "command": "V",
-             "dac_code": "IP220 code", "counts": "counter reading"}
-TAP_DOC = {
-    "joint_angle": "true joint angles theta_c of the plant",
-    "motor_angle": "motor-shaft angles theta_m of the plant",
-    "voltage": "armature voltages applied (DAC pins, after the ±10 V limit)",
-    "motor_torque": "motor torques tau_m = Km Ia (Eq. 3.11)",
-    "reference": "theta_ref the controller tracks",
-    "measured_angle": "joint angles the controller computes from the counts (theta_m / eta)",
-    "error": "theta_ref - measured angle",
-    "command": "controller output u after saturation (V), before the DAC",
-    "dac_code": "IP220 codes written (12-bit offset binary, 2048 = 0 V)",
-    "counts": "quadrature counter readings the controller received",
-}
+# tap -> (block, output port) of the target's diagram
+TAP_PORTS = {
+    "joint_angle": ("plant", "joint_angle"), "motor_angle": ("plant", "motor_angle"),
+    "voltage": ("plant", "voltage"), "motor_torque": ("plant", "motor_torque"),
+    "reference": ("reference", "theta_ref"), "measured_angle": ("controller", "measured_angle"),
+    "error": ("controller", "error"), "command": ("controller", "command"),
+    "dac_code": ("controller", "dac_codes"), "counts": ("counters", "counts")}
 
 
 @dataclass(frozen=True)
@@ -109,91 +107,6 @@ class TargetOptions:
     tap_capacity: int = 8192
     log_drain_s: float = 0.02
     helper_fifo_priority: int | None = 1
-
-
-class ControllerTask:
-    """The controller's step: counters -> ServoNode -> DAC, with the parameters of the tick."""
-
-    name = "controller"
-
-    def __init__(self, node: ServoNode, state: ServoNodeState, boards: SimBoardSet,
-                 params: ParamServer, taps: TapSet, sensor_tick: Mailbox[int]) -> None:
-        self.node, self.state, self.boards, self.params = node, state, boards, params
-        self.sensor_tick = sensor_tick
-        self._k_version = params.version("K")
-        self.reference = np.zeros(node.m)
-        self.last_tick = -1
-        self._taps = [taps[n] for n in CONTROLLER_TAPS]
-        # True: 0 V out and the servo held in reset whatever output.enable says (the E-stop
-        # latch of `brahma.hil.target_external`, set before a step from the task's thread)
-        self.hold = False
-
-    @property
-    def error(self) -> np.ndarray:
-        """theta_ref - measured angle at the last controller step (rad)."""
-        return self.state.error
-
-    @property
-    def command(self) -> np.ndarray:
-        """The last commanded voltages (V)."""
-        return self.state.u
-
-    def step(self, tick: int, t: float) -> None:
-        snap = self.params.snapshot()
-        if snap.versions["K"] != self._k_version:
-            self.node.set_gains(snap["K"])
-            self._k_version = snap.versions["K"]
-        ref = reference_value(snap["reference.kind"], snap["reference.amplitude"], t,
-                              t0=snap["reference.t0"], period=snap["reference.period"],
-                              duty=snap["reference.duty"], omega=snap["reference.omega"])
-        self.reference[:] = ref
-        self.sensor_tick.read_at(tick)
-        counts = self.boards.read_counts()
-        enabled = bool(snap["output.enable"]) and not self.hold
-        codes = self.node.step(self.state, counts, ref, enabled)
-        self.boards.write_codes(codes)
-        s = self.state
-        for tap, value in zip(self._taps, (ref, s.theta, s.error, s.u, codes, counts),
-                              strict=True):
-            tap.write(tick, t, value)
-        self.last_tick = tick
-
-
-class PlantTask:
-    """The plant's step: DAC pins -> one fixed step -> encoder shafts.
-
-    Each step advances the plant by one base period. Under the default overrun policy
-    ("catch_up") the executive runs every tick, late ones back to back, so the plant's time is
-    the tick clock's. Under "skip" the skipped ticks are lost to every task: the plant's
-    simulated time falls behind the tick clock by `lost` ticks (reported; the taps are stamped
-    with the tick they were written at)."""
-
-    name = "plant"
-
-    def __init__(self, node: PlantNode, state: PlantNodeState, boards: SimBoardSet,
-                 taps: TapSet, sensor_tick: Mailbox[int]) -> None:
-        self.node, self.state, self.boards = node, state, boards
-        self.sensor_tick = sensor_tick
-        self.last_tick = -1
-        self.lost = 0  # ticks the executive skipped: plant time behind the tick clock
-        self._taps = [taps[n] for n in PLANT_TAPS]
-
-    def step(self, tick: int, t: float) -> None:
-        self.lost += tick - self.last_tick - 1
-        self._advance(tick, t)
-
-    def _advance(self, tick: int, t: float) -> None:
-        node, st = self.node, self.state
-        volts = self.boards.dac_volts()
-        st.volts[:] = volts  # the input held over this step; the taps show the state at t
-        values = (node.joint_angles(st), node.motor_angles(st), node.applied_volts(st),
-                  node.motor_torques(st))
-        for tap, value in zip(self._taps, values, strict=True):
-            tap.write(tick, t, value)
-        node.step(st, t, volts)
-        self.boards.set_motor_angles(node.motor_angles(st))
-        self.sensor_tick.write(tick + 1, tick + 1)  # the counts now show the state at tick + 1
-        self.last_tick = tick
 
 
 @dataclass
@@ -294,16 +207,16 @@ class Target:
 
     def __init__(self, scenario: Scenario | None = None, options: TargetOptions | None = None,
                  *, hand: HandModel | None = None, params_file: ParamsFile | None = None,
-                 out: TextIO | None = None, boards: SimBoardSet | None = None,
-                 controller: Callable[[Target], ControllerTask] | None = None,
+                 out: TextIO | None = None, boards: BoardSet | None = None,
+                 controller: Callable[[Target], Block] | None = None,
                  task_wrapper: Callable[[Target, Task, int], Task] | None = None) -> None:
-        """`boards` replaces the simulated board set (same interface, e.g. some channels on
-        device nodes); `controller(target)` builds the controller-period task in place of the
-        local `ControllerTask` (e.g. one that exchanges the board I/O with a controller node,
-        `brahma.hil.remote_io`): it needs `step`, `reference`, `error`, `command`, `last_tick`
-        and writes the CONTROLLER_TAPS. `task_wrapper(target, task, divisor)` stands in for
-        the controller and plant tasks in the executive (keeping their names), e.g. live timing
-        and the E-stop gate of `brahma.hil.target_external`."""
+        """`boards` replaces the simulated board set (same `BoardSet` interface, e.g. some
+        channels on device nodes); `controller(target)` builds the block that stands in for
+        the local servo (the same ports: counts and theta_ref in; dac_codes, measured_angle,
+        error, command out), e.g. the rig's `remote_controller.RemoteController`; a block with
+        `writes_outputs` True latches the DAC itself. `task_wrapper(target, task, divisor)`
+        stands in for each task in the executive (keeping its name), e.g. live timing and the
+        E-stop gate of `brahma.hil.external.target_control`."""
         self.scenario = sc = scenario or Scenario()
         self.options = opt = options or TargetOptions()
         self.out = out or sys.stderr
@@ -312,41 +225,51 @@ class Target:
                                               sc.posture)
         model = build_plant(self.hand, sc.fingers, coupling=sc.coupling, armature=sc.armature,
                             posture=sc.posture)
-        self.joint_names = model.joint_names
-        m = len(self.joint_names)
+        self.joint_names = j = model.joint_names
         self.plant = PlantNode(model, sc.base_period_s, sc.integrator, sc.substeps)
         self.servo = ServoNode(self.design.K, self.design.E, self.plant.encoder,
                                sc.controller_period_s)
-        self.boards = boards if boards is not None else SimBoardSet(m, self.plant.encoder)
-        self.params = ParamServer()
-        initial = default_values(sc, self.joint_names, self.design.K)
+        self.boards = boards if boards is not None else SimBoardSet(len(j), self.plant.encoder)
+        self.initial = initial = default_values(sc, j, self.design.K)
         if params_file is not None:
             initial.update(params_file.initial)
-        for name, spec in param_specs(m).items():
-            self.params.declare(name, spec, initial[name])
+        self.builder = b = DiagramBuilder(sc.base_rate_hz)
+        self.params, self.taps = b.params, b.taps
+        self._tap_info: dict[str, dict[str, str]] = {}  # taps other parts add (`add_tap`)
+        D = sc.controller_divisor
+        counters = b.add(CounterRead(self.boards, j, D), "controller")
+        ctrl = controller(self) if controller is not None else \
+            ServoBlock(self.servo, j, D, initial["K"], enable=initial["output.enable"],
+                       name="controller")
+        self.controller = b.add(ctrl, "controller")
+        ref = b.add(ReferenceBlock(j, D, initial), "controller")
+        pins = b.add(DacPins(self.boards, j), "plant")
+        plant = self.plant_block = b.add(PlantBlock(self.plant, j), "plant")
+        shafts = b.add(EncoderShafts(self.boards, j), "plant")
+        b.connect(counters.output("counts"), ctrl.input("counts"))
+        b.connect(ref.output("theta_ref"), ctrl.input("theta_ref"))
+        if not getattr(ctrl, "writes_outputs", False):
+            dac = b.add(DacWrite(self.boards, j, D), "controller")
+            b.connect(ctrl.output("dac_codes"), dac.input("codes"))
+        b.connect(pins.output("volts"), plant.input("volts"))
+        b.connect(plant.output("shaft_angle"), shafts.input("motor_angle"))
+        b.connect(shafts.output("sample_tick"), counters.input("sample_tick"))
+        for name in (*PLANT_TAPS, *CONTROLLER_TAPS):
+            block, port = TAP_PORTS[name]
+            b.export_tap(b.block(block).output(port), name)
+        self.diagram = b.build(tap_capacity=opt.tap_capacity)
+        self._tap_info = {**self.diagram.tap_info, **self._tap_info}
+        self.controller_task = self.diagram.task("controller")
+        self.plant_task = self.diagram.task("plant")
         self.schedule = ParamSchedule(self.params, params_file.schedule if params_file else (),
                                       sc.base_rate_hz)
-        self.taps = TapSet()
-        for name in (*PLANT_TAPS, *CONTROLLER_TAPS):
-            self.taps.add(name, (m,), capacity=opt.tap_capacity)
-        self._tap_info = {n: {"unit": TAP_UNITS[n], "doc": TAP_DOC[n]} for n in self.taps.names()}
-        self._sensor_tick: Mailbox[int] = Mailbox("sensor tick", initial=0, initial_tick=0)
-        self._plant_state = self.plant.create_state()
-        self._servo_state = self.servo.create_state()
-        self.controller_task = controller(self) if controller is not None else \
-            ControllerTask(self.servo, self._servo_state, self.boards, self.params, self.taps,
-                           self._sensor_tick)
         config = ExecutiveConfig(
             base_rate_hz=sc.base_rate_hz, mode=opt.mode, realtime=opt.realtime,  # type: ignore[arg-type]
             overrun=opt.overrun, rt=opt.rt,
             trace_capacity=opt.trace_steps if opt.trace_path is not None else 0)
-        self.plant_task = PlantTask(self.plant, self._plant_state, self.boards, self.taps,
-                                    self._sensor_tick)
         self.executive = Executive(config, params=self.params)
-        wrap = task_wrapper or (lambda target, task, divisor: task)
-        self.executive.add_task(wrap(self, self.controller_task, sc.controller_divisor),
-                                divisor=sc.controller_divisor)
-        self.executive.add_task(wrap(self, self.plant_task, 1))
+        self.diagram.install(self.executive, None if task_wrapper is None else
+                             lambda task: task_wrapper(self, task, task.divisor))
         self.executive.add_boundary_hook(self.schedule)
         self._pump: LogPump | None = None
         if not opt.realtime:  # as fast as possible: the executive drains the taps itself
@@ -361,6 +284,16 @@ class Target:
         """The run log's writer while `run` is running (None before, or without a log): for
         event records on its /timing channel from other threads."""
         return None if self._pump is None else self._pump.writer
+
+    @property
+    def plant_state(self) -> PlantNodeState:
+        """The simulated plant's per-run state (x, the held input)."""
+        return self.diagram.state(self.plant_block)
+
+    def signal(self, tap: str) -> np.ndarray:
+        """The last value of one of the diagram's tapped signals (PLANT_TAPS, CONTROLLER_TAPS)."""
+        block, port = TAP_PORTS[tap]
+        return self.diagram.value(self.builder.block(block).output(port))
 
     def add_tap(self, name: str, shape: tuple[int, ...], unit: str, doc: str) -> Tap:
         """Another part's tap (before `run`): logged and described like the target's own."""
@@ -429,7 +362,7 @@ class Target:
             if writer is not None:
                 for name in self.params.names():  # the initial values, as version 0 at tick 0
                     writer.write_param(name, 0, 0, self.params.get(name), t=0.0)
-            self.boards.set_motor_angles(self.plant.motor_angles(self._plant_state))
+            self.boards.set_motor_angles(self.plant.motor_angles(self.plant_state))
             self.boards.bring_up()  # counters read 0 at the initial shafts
             self.schedule.prime()
             pump.start(opt.log_drain_s, self._status if opt.status_every_s > 0 else None,
@@ -475,7 +408,7 @@ class Target:
 
     def _status(self) -> None:
         """The periodic status line (and a "progress" record in the log's /timing)."""
-        ct = self.controller_task
+        err, cmd = self.signal("error"), self.signal("command")
         pump = self._pump
         tick = self.plant_task.last_tick
         log = ""
@@ -483,28 +416,29 @@ class Target:
             log = (f"  log {sum(pump.samples.values())} samples ({sum(pump.lost.values())} "
                    f"lost, {pump.dropped} dropped)")
             pump.writer.write_timing({
-                "kind": "progress", "tick": tick, "plant_ticks_lost": self.plant_task.lost,
-                "max_abs_error_rad": _maxabs(ct.error), "max_abs_command_v": _maxabs(ct.command),
+                "kind": "progress", "tick": tick, "plant_ticks_lost": self.plant_task.missed,
+                "max_abs_error_rad": _maxabs(err), "max_abs_command_v": _maxabs(cmd),
                 "log_samples": sum(pump.samples.values()),
                 "log_lost": sum(pump.lost.values()), "log_dropped": pump.dropped})
         print(f"[target] t {tick * self.scenario.base_period_s:8.2f} s  tick {tick:>8}  "
-              f"lost {self.plant_task.lost:>5}  |ref-meas| max "
-              f"{_maxabs(ct.error):.2e} rad  |u| max {_maxabs(ct.command):5.2f} V{log}",
+              f"lost {self.plant_task.missed:>5}  |ref-meas| max "
+              f"{_maxabs(err):.2e} rad  |u| max {_maxabs(cmd):5.2f} V{log}",
               file=self.out, flush=True)
 
     def _result(self, run: RunResult, pump: LogPump, errors: list[str],
                 helper: Applied | None) -> TargetResult:
         if run.safe_state_errors:
             errors.extend(f"safe state: {e}" for e in run.safe_state_errors)
-        ref = self.controller_task.reference.copy()
+        ref = self.signal("reference").copy()
         joint = self.taps["joint_angle"]
         last_joint = joint.read_since(max(0, joint.count - 1)).values
         joint_err = ref - last_joint[-1] if len(last_joint) else np.zeros(0)
         return TargetResult(
             run=run, scenario=self.scenario, substeps=self.plant.substeps,
-            plant_lost=self.plant_task.lost,
-            lag=self._sensor_tick.lag_summary(), final_reference=ref,
-            final_measured_error=self.controller_task.error.copy(), final_joint_error=joint_err,
+            plant_lost=self.plant_task.missed,
+            lag=self.diagram.edge_lag(self.builder.block("counters").input("sample_tick")),
+            final_reference=ref,
+            final_measured_error=self.signal("error").copy(), final_joint_error=joint_err,
             log_path=self.options.log_path, log_samples=sum(pump.samples.values()),
             log_lost=sum(pump.lost.values()), log_dropped=pump.dropped,
             param_changes=pump.param_changes, param_changes_lost=pump.param_changes_lost,

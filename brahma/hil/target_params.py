@@ -33,31 +33,17 @@ from typing import Any
 
 import numpy as np
 
+from brahma.blocks.reference import reference_param_specs
+from brahma.blocks.servo import servo_param_specs
 from brahma.errors import ConfigError
 from brahma.files import read_npz
-from brahma.hil.scenario import REFERENCE_KINDS, Scenario, step_amplitudes
+from brahma.hil.scenario import Scenario, step_amplitudes
 from brahma.rt.params import ParamServer, ParamSpec, validate
 
 
 def param_specs(m: int) -> dict[str, ParamSpec]:
-    """The parameter specs of an m-joint target."""
-    return {
-        # |K| <= 1e6: 10 V per 10 urad of error, far past one encoder count (165 urad at the
-        # joint); the thesis's designs need < 1e4 (nominal set: 733)
-        "K": ParamSpec("float", shape=(m, 3 * m), range=(-1e6, 1e6),
-                       unit="V/rad, V*s/rad, V/(rad*s)",
-                       doc="servo gain, u = K [x; z] (Eq. 4.7)"),
-        "reference.kind": ParamSpec("enum", choices=REFERENCE_KINDS, doc="reference signal"),
-        "reference.amplitude": ParamSpec("float", shape=(m,), range=(-math.pi, math.pi),
-                                         unit="rad", doc="per joint"),
-        "reference.t0": ParamSpec("float", range=(0.0, 1e9), unit="s", doc="start time"),
-        "reference.period": ParamSpec("float", range=(1e-3, 1e6), unit="s",
-                                      doc="pulse period"),
-        "reference.duty": ParamSpec("float", range=(1e-3, 1.0), doc="pulse on fraction"),
-        "reference.omega": ParamSpec("float", range=(1e-3, 1e4), unit="rad/s",
-                                     doc="half-wave sine angular frequency"),
-        "output.enable": ParamSpec("bool", doc="False: DAC 0 V, servo held in reset"),
-    }
+    """The parameter specs of an m-joint target: its servo's and its reference's blocks'."""
+    return {**servo_param_specs(m), **reference_param_specs(m)}
 
 
 def default_values(scenario: Scenario, joint_names: tuple[str, ...],

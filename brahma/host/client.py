@@ -36,8 +36,7 @@ from brahma.control.eigenstructure import EigenstructureDesign, assign_eigenstru
 from brahma.control.eigsets import parse_eigenvalues
 from brahma.control.linear_model import LinearModel, load_linear_model
 from brahma.errors import BrahmaError, ConfigError
-from brahma.hil.external import REQUEST_TOPIC, SERVER_NODE, reply_topic, stream_topic
-from brahma.hil.external_protocol import (
+from brahma.hil.external.protocol import (
     Ack,
     ExtBody,
     GetStatus,
@@ -55,9 +54,10 @@ from brahma.hil.external_protocol import (
     decode_body,
     encode_body,
 )
-from brahma.hil.link import Link
-from brahma.hil.schema import BROADCAST, CommandCode, External, Message, MessageError
+from brahma.hil.external.server import REQUEST_TOPIC, SERVER_NODE, reply_topic, stream_topic
 from brahma.host.client_defaults import TOKEN_ENV
+from brahma.wire.link import Link
+from brahma.wire.schema import BROADCAST, CommandCode, External, Message, MessageError
 
 
 class ExternalModeError(BrahmaError):

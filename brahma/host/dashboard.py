@@ -44,8 +44,8 @@ from starlette.staticfiles import StaticFiles
 from starlette.websockets import WebSocket, WebSocketDisconnect
 
 from brahma.errors import BrahmaError, ConfigError
-from brahma.hil.external import check_loopback
-from brahma.hil.external_protocol import ParamInfo, RunReport, SignalFrame
+from brahma.hil.external.protocol import ParamInfo, RunReport, SignalFrame
+from brahma.hil.external.server import check_loopback
 from brahma.host.client import ExternalModeClient, SignalStream
 from brahma.host.scopes import DEFAULT_SCOPES, Scope
 

@@ -1,7 +1,9 @@
 """The fingers with their drives as a continuous system with explicit ports (spec §3, §4 "Plant").
 
-`PlantModel` is immutable (built once by `build_plant`); `PlantData` is the per-run workspace;
-the algorithms are functions of the two (Pinocchio style). `PlantSystem` binds one model to one
+`PlantModel` is immutable (built once by `build_plant`); `PlantData` is the per-run workspace
+(both defined in `brahma.model.plant_core`, with the affine part, so that
+`brahma.model.plant_implicit` need not import this module); the algorithms are functions of the
+two (Pinocchio style). `PlantSystem` binds one model to one
 data and exposes the ports and f(t, x, u) (Drake style) for the integrators in `brahma.sim`.
 
 State layout (positions first, then their rates, then first-order states), nj joints:
@@ -23,44 +25,28 @@ the joint accelerations come from one Pinocchio ABA call, v' = ABA(q, v, tau) (E
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
 
 from brahma.errors import ConfigError
 from brahma.model import actuators as act
+from brahma.model import plant_implicit
 from brahma.model.choices import ARMATURES, COUPLINGS
 from brahma.model.multibody import build_model
 from brahma.model.params import HandModel
+from brahma.model.plant_core import (  # re-exported: they are used as brahma.model.plant.X
+    Layout,
+    PlantData,
+    PlantModel,
+    Port,
+    affine_part,
+    applied_input,
+)
 from brahma.model.sensors import encoder_counts
 from brahma.model.urdf import select_fingers
 
 FINGER_SETS = {"all": None, "thesis": ("III", "IV", "V")}  # §4: fingers III, IV and V
-
-
-@dataclass(frozen=True)
-class Port:
-    """A named vector port: its size, one name per signal, and the unit."""
-
-    name: str
-    size: int
-    signals: tuple[str, ...]
-    unit: str
-
-
-@dataclass(frozen=True)
-class Layout:
-    """Where each group of states lives in x (slices; None when the group is absent)."""
-
-    nj: int
-    q: slice
-    theta_m: slice | None
-    v: slice
-    omega_m: slice | None
-    current: slice | None
-    n_positions: int  # x[:n_positions] are positions, x[n_positions:2 n_positions] their rates
-    n: int
 
 
 def _layout(nj: int, coupling: str, armature: str) -> Layout:
@@ -78,70 +64,6 @@ def _frozen(a: np.ndarray) -> np.ndarray:
     a = np.array(a, dtype=float)
     a.setflags(write=False)
     return a
-
-
-@dataclass(frozen=True, eq=False)
-class PlantModel:
-    """The immutable plant: Pinocchio model, drive constants, layout and the affine matrix W.
-
-    `pin_model` is a Pinocchio object and so technically mutable: treat it as read-only.
-    """
-
-    hand: HandModel
-    fingers: tuple[str, ...]
-    joint_names: tuple[str, ...]
-    coupling: str
-    armature: str
-    posture: str
-    saturate: bool
-    drive: act.Drive
-    pin_model: pin.Model
-    joint_damping: np.ndarray  # beta per joint (Eq. 3.1)
-    layout: Layout
-    W: np.ndarray  # (n + nj, n + nj): [x'; tau] = W [x; u]
-    state_names: tuple[str, ...]
-    input_port: Port
-    output_ports: dict[str, Port] = field(repr=False)
-
-    @property
-    def n_states(self) -> int:
-        return self.layout.n
-
-    @property
-    def n_inputs(self) -> int:
-        return self.layout.nj
-
-    @property
-    def F(self) -> np.ndarray:
-        """d x'/d x of the affine part (joint-acceleration rows are zero)."""
-        return self.W[: self.layout.n, : self.layout.n]
-
-    @property
-    def G(self) -> np.ndarray:
-        """d x'/d u of the affine part."""
-        return self.W[: self.layout.n, self.layout.n:]
-
-    @property
-    def motor_index(self) -> np.ndarray:
-        """The drive states (theta_m, omega_m, i): their derivative is affine in (x, u)."""
-        L = self.layout
-        idx = [np.arange(s.start, s.stop) for s in (L.theta_m, L.omega_m, L.current)
-               if s is not None]
-        return np.concatenate(idx) if idx else np.zeros(0, dtype=int)
-
-    def create_data(self) -> PlantData:
-        return PlantData(self)
-
-
-class PlantData:
-    """Per-run workspace of a `PlantModel`: Pinocchio data and preallocated buffers."""
-
-    def __init__(self, model: PlantModel) -> None:
-        n, nj = model.n_states, model.n_inputs
-        self.pin_data = model.pin_model.createData()
-        self.xu = np.zeros(n + nj)  # [x; sat(u)]
-        self.r = np.zeros(n + nj)  # [x'_affine; tau]
-        self.implicit: dict[tuple, tuple] = {}  # caches of `brahma.model.plant_implicit`
 
 
 def _check_choice(name: str, value: str, allowed: Sequence[str]) -> str:
@@ -272,33 +194,6 @@ def build_plant(hand: HandModel, fingers: str | Sequence[str] | None = None, *,
                       output_ports=ports)
 
 
-def applied_input(model: PlantModel, u: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-    """The voltage the armature sees: u clipped to ±voltage_limit when the plant saturates."""
-    if not model.saturate:
-        if out is None:
-            return np.array(u, dtype=float)
-        out[:] = u
-        return out
-    lim = model.drive.voltage_limit
-    out = np.minimum(u, lim, out=out)  # np.clip is several times slower on short vectors
-    return np.maximum(out, -lim, out=out)
-
-
-def affine_part(model: PlantModel, data: PlantData, x: np.ndarray, u: np.ndarray,
-                out: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """(out, tau): r = W [x; sat(u)] (module docstring); `out` holds its first n rows (x'
-    but for the joint accelerations, left for the caller's ABA), `tau` the joint torques (a
-    view into `data`, valid until the next call)."""
-    n = model.layout.n
-    xu, r = data.xu, data.r
-    xu[:n] = x
-    applied_input(model, u, out=xu[n:])
-    np.dot(model.W, xu, out=r)
-    if out is None:
-        out = np.empty(n)
-    out[:] = r[:n]
-    return out, r[n:]
-
 
 def derivatives(model: PlantModel, data: PlantData, x: np.ndarray, u: np.ndarray,
                 out: np.ndarray | None = None) -> np.ndarray:
@@ -424,9 +319,6 @@ class PlantSystem:
         self.n_inputs = model.n_inputs
         self.n_positions = model.layout.n_positions
         self.linear_index = model.motor_index
-        from brahma.model import plant_implicit  # it builds on this module
-
-        self._implicit = plant_implicit
 
     @property
     def input_port(self) -> Port:
@@ -455,13 +347,13 @@ class PlantSystem:
     def implicit_derivatives(self, t: float, x: np.ndarray, u: np.ndarray, h: float,
                              out: np.ndarray | None = None) -> np.ndarray:
         """See `brahma.model.plant_implicit.implicit_derivatives`."""
-        return self._implicit.implicit_derivatives(self.model, self.data, x, u, h, out)
+        return plant_implicit.implicit_derivatives(self.model, self.data, x, u, h, out)
 
     def linearly_implicit_derivatives(self, t: float, x: np.ndarray, u: np.ndarray, h: float,
                                       theta: float,
                                       out: np.ndarray | None = None) -> np.ndarray:
         """See `brahma.model.plant_implicit.linearly_implicit_derivatives`."""
-        return self._implicit.linearly_implicit_derivatives(self.model, self.data, x, u, h,
+        return plant_implicit.linearly_implicit_derivatives(self.model, self.data, x, u, h,
                                                             theta, out)
 
     def jacobians(self, t: float, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from brahma.model.plant import PlantData, PlantModel, affine_part, applied_input
+from brahma.model.plant_core import PlantData, PlantModel, affine_part, applied_input
 
 
 def _diagonal(M: np.ndarray, what: str) -> np.ndarray:

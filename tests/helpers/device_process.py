@@ -5,8 +5,8 @@ import subprocess
 import tempfile
 
 from brahma.hil.device_board import COMMAND_TOPIC, DeviceDac, DeviceQuadrature
-from brahma.hil.link import Link
-from brahma.hil.schema import Command, CommandCode
+from brahma.wire.link import Link
+from brahma.wire.schema import Command, CommandCode
 
 
 class DeviceNodeProcess:

@@ -2,8 +2,8 @@
 
 import threading
 
-from brahma.hil.external_protocol import RunReport
-from brahma.hil.schema import NodeState
+from brahma.hil.external.protocol import RunReport
+from brahma.wire.schema import NodeState
 
 
 class StandInRunControl:

@@ -18,10 +18,10 @@ from brahma.hil.device_board import (
     DeviceQuadrature,
     StaleStreamError,
 )
-from brahma.hil.device_node import DeviceNode, NodeConfig
-from brahma.hil.link import Link, free_local_port
-from brahma.hil.schema import Command, CommandCode, NodeState
+from brahma.hil.nodes.device import DeviceNode, NodeConfig
 from brahma.io import DacBoard, DriverConfigError, LifecycleState, QuadratureBoard
+from brahma.wire.link import Link, free_local_port
+from brahma.wire.schema import Command, CommandCode, NodeState
 
 DEADLINE_S = 10.0
 PERIOD_S = 1e-3

@@ -25,10 +25,10 @@ from brahma.hil.device_board import (
     DeviceQuadrature,
     sensors_topic,
 )
-from brahma.hil.device_node import DeviceNode, NodeConfig
-from brahma.hil.link import Link, free_local_port
-from brahma.hil.schema import Command, CommandCode, DacOut, NodeState, SensorsIn
+from brahma.hil.nodes.device import DeviceNode, NodeConfig
 from brahma.io.codes import volts_to_code
+from brahma.wire.link import Link, free_local_port
+from brahma.wire.schema import Command, CommandCode, DacOut, NodeState, SensorsIn
 
 DEADLINE_S = 10.0
 PERIOD_S = 1e-3

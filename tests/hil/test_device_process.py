@@ -15,10 +15,10 @@ from helpers.device_replay import replies_for
 
 from brahma.hil import device_model as dm
 from brahma.hil.device_board import DeviceCode, StaleStreamError, sensors_topic
-from brahma.hil.link import Link, free_local_port
-from brahma.hil.schema import FLAG_SIMULATED, NodeState, SensorsIn
 from brahma.host import cli
 from brahma.io.codes import volts_to_code
+from brahma.wire.link import Link, free_local_port
+from brahma.wire.schema import FLAG_SIMULATED, NodeState, SensorsIn
 
 DEADLINE_S = 20.0
 PERIOD_S = 1e-3

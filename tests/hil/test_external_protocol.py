@@ -7,8 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from brahma.hil import schema as sch
-from brahma.hil.external_protocol import (
+from brahma.hil.external.protocol import (
     Ack,
     ExtOp,
     GetStatus,
@@ -29,7 +28,8 @@ from brahma.hil.external_protocol import (
     decode_body,
     encode_body,
 )
-from brahma.hil.schema import CommandCode, External, Message, MessageError, NodeState, Reason
+from brahma.wire import schema as sch
+from brahma.wire.schema import CommandCode, External, Message, MessageError, NodeState, Reason
 
 BODIES = [
     ListParams(), ListParams(("kp", "K")), ListSignals(("voltage",)), GetStatus(),

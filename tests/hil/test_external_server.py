@@ -7,18 +7,11 @@ import threading
 import time
 
 import pytest
+from helpers.demo_target import DemoTargetProcess
 from helpers.external_standins import StandInRunControl
 
 from brahma.errors import ConfigError
-from brahma.hil.demo_target import DemoTargetProcess
-from brahma.hil.external import (
-    REQUEST_TOPIC,
-    ExternalModeServer,
-    _Stream,
-    check_loopback,
-    reply_topic,
-)
-from brahma.hil.external_protocol import (
+from brahma.hil.external.protocol import (
     Ack,
     ExtOp,
     GetStatus,
@@ -28,10 +21,17 @@ from brahma.hil.external_protocol import (
     decode_body,
     encode_body,
 )
-from brahma.hil.link import Link, free_local_port
-from brahma.hil.schema import DacOut, External, Message, NodeState, encode, frame
+from brahma.hil.external.server import (
+    REQUEST_TOPIC,
+    ExternalModeServer,
+    _Stream,
+    check_loopback,
+    reply_topic,
+)
 from brahma.host.client import ExternalModeClient, RejectedError
 from brahma.rt import ParamServer, ParamSpec, TapSet
+from brahma.wire.link import Link, free_local_port
+from brahma.wire.schema import DacOut, External, Message, NodeState, encode, frame
 
 TOKEN = "t0ken-for-tests"
 DEADLINE_S = 10.0

@@ -7,8 +7,8 @@ import time
 import pytest
 
 from brahma.errors import ConfigError
-from brahma.hil.link import Link, LinkConfig, LinkError, free_local_port
-from brahma.hil.schema import (
+from brahma.wire.link import Link, LinkConfig, LinkError, free_local_port
+from brahma.wire.schema import (
     FLAG_SIMULATED,
     DacOut,
     Heartbeat,

@@ -1,5 +1,5 @@
 """The link between two real processes over loopback TCP: this process and a scripted peer
-(`python -m brahma.hil.linkpeer`) exchange messages both ways; content, sequence numbers, loss
+(`python -m helpers.link_peer`) exchange messages both ways; content, sequence numbers, loss
 counting, malformed messages and a clean close are checked. Waits have deadlines; nothing is
 asserted about time."""
 
@@ -11,10 +11,11 @@ import time
 from pathlib import Path
 
 import pytest
+from helpers import helpers_env
+from helpers.link_peer import echo_sensors
 
-from brahma.hil.link import Link, free_local_port
-from brahma.hil.linkpeer import echo_sensors
-from brahma.hil.schema import (
+from brahma.wire.link import Link, free_local_port
+from brahma.wire.schema import (
     Command,
     CommandCode,
     DacOut,
@@ -34,9 +35,9 @@ BURST = "0,1,2,crc,5,6,7,4,6,truncated,bad_magic,10,11,unknown_kind,out_of_range
 
 
 def start_peer(rig, my_port, peer_port, *extra):
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    env = helpers_env()
     return subprocess.Popen(
-        [sys.executable, "-m", "brahma.hil.linkpeer", "--node", str(PEER), "--rig", rig,
+        [sys.executable, "-m", "helpers.link_peer", "--node", str(PEER), "--rig", rig,
          "--listen", f"tcp/127.0.0.1:{peer_port}", "--connect", f"tcp/127.0.0.1:{my_port}",
          "--idle-timeout-s", "60", *extra],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT, env=env)
@@ -132,13 +133,13 @@ def test_exchange_both_ways_with_loss_counting_and_a_clean_close(session):
 
 def test_an_unclosed_link_does_not_hang_the_interpreter_exit():
     port = free_local_port()
-    code = ("from brahma.hil.link import Link\n"
-            "from brahma.hil.schema import DacOut\n"
+    code = ("from brahma.wire.link import Link\n"
+            "from brahma.wire.schema import DacOut\n"
             f"link = Link.open(5, listen=['tcp/127.0.0.1:{port}'])\n"
             "link.subscribe('x', callback=lambda m: None)\n"
             "link.publish('x', DacOut((1,)), tick=0)\n"
             "print('leaving without close')\n")
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    env = helpers_env()
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=DEADLINE_S, env=env, cwd=ROOT, check=False)
     assert proc.returncode == 0, proc.stderr

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from brahma.hil.linkstats import Arrival, LatencyRecorder, LinkStats
+from brahma.wire.stats import Arrival, LatencyRecorder, LinkStats
 
 A = Arrival
 

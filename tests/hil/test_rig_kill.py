@@ -14,6 +14,7 @@ import numpy as np
 
 from brahma.hil.launcher import Launcher, LaunchOptions, kill_process, plan_rig
 from brahma.hil.rig import load_rig
+from brahma.host.client import ExternalModeClient
 from brahma.logs import read_log
 
 ZERO = 2048
@@ -22,7 +23,8 @@ ZERO = 2048
 def launch(rig: str, run_dir, duration_s: float, **options) -> Launcher:
     opts = LaunchOptions(token="kill-test", duration_s=duration_s, headless=True, rt=False,
                          grace_s=1.5, ready_timeout_s=60.0, **options)
-    launcher = Launcher(plan_rig(load_rig(rig), run_dir, opts), out=io.StringIO())
+    launcher = Launcher(plan_rig(load_rig(rig), run_dir, opts), out=io.StringIO(),
+                        connect=ExternalModeClient.connect)
     launcher.start()
     launcher.connect_client(timeout_s=30.0)  # before the run: the target waits at its gate
     launcher.start_run()

@@ -17,14 +17,11 @@ from brahma.hil.launcher import (
     LaunchError,
     LaunchOptions,
     describe_exit,
-    device_channels,
-    device_nodes,
-    node_ids,
     plan_rig,
     port_of,
     resolve_endpoints,
 )
-from brahma.hil.rig import load_rig, parse_rig
+from brahma.hil.rig import device_channels, device_nodes, load_rig, node_ids, parse_rig
 from brahma.host.commands import device as device_command
 
 
@@ -50,12 +47,12 @@ def test_plan_of_each_bundled_rig(tmp_path):
 
 def test_a_token_that_starts_with_a_dash_reaches_the_nodes(tmp_path):
     """token_urlsafe tokens can start with "-": `--token -x` would read it as an option."""
-    from brahma.hil.rig_target import _parser
+    from brahma.hil.nodes.target import _parser
     from brahma.host.cli import build_parser
 
     plan = plan_rig(load_rig("classical"), tmp_path, LaunchOptions(token="-Ab_9", headless=False))
     target = next(p for p in plan.processes if p.role == "target")
-    i = target.argv.index("brahma.hil.rig_target")
+    i = target.argv.index("brahma.hil.nodes.target")
     assert _parser().parse_args(target.argv[i + 1:]).token == "-Ab_9"
     host = next(p for p in plan.processes if p.role == "host")
     args = build_parser().parse_args(host.argv[host.argv.index("dashboard"):])
@@ -64,13 +61,13 @@ def test_a_token_that_starts_with_a_dash_reaches_the_nodes(tmp_path):
 
 def test_run_options_reach_the_target(tmp_path, capsys):
     """`brahma run`'s checks of its own options, and the lag guard's reaching the target."""
-    from brahma.hil.rig_target import _parser
+    from brahma.hil.nodes.target import _parser
     from brahma.host.cli import main
 
     for opts, lag_s in ((LaunchOptions(token="t"), 0.1), (LaunchOptions(token="t", max_lag_ms=0),
                                                             0.0)):
         target = plan_rig(load_rig("classical"), tmp_path, opts).target
-        i = target.argv.index("brahma.hil.rig_target")
+        i = target.argv.index("brahma.hil.nodes.target")
         assert _parser().parse_args(target.argv[i + 1:]).max_lag_ms * 1e-3 == lag_s
     for bad, words in ((["--max-lag-ms", "-5"], "--max-lag-ms"),
                        (["--max-lag-ms", "nan"], "--max-lag-ms"),

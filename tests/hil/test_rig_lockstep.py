@@ -12,13 +12,13 @@ import sys
 import numpy as np
 import pytest
 
-from brahma.hil.link import free_local_port
-from brahma.hil.remote_io import scenario_for
+from brahma.hil.nodes.target import RigTarget, RigTargetOptions
 from brahma.hil.rig import load_rig
-from brahma.hil.rig_target import RigTarget, RigTargetOptions
+from brahma.hil.scenario import scenario_for
 from brahma.hil.target import Target, TargetOptions
 from brahma.logs import read_log
 from brahma.rt import RtSettings
+from brahma.wire.link import free_local_port
 
 DURATION_S = 1.2
 
@@ -32,7 +32,7 @@ def runs(tmp_path_factory):
     local_result = local.run(DURATION_S)
     port = free_local_port()
     node = subprocess.Popen(
-        [sys.executable, "-m", "brahma.hil.launcher", "controller", "--rig", "classical",
+        [sys.executable, "-m", "brahma.host.node_command", "controller", "--rig", "classical",
          "--connect", f"tcp/127.0.0.1:{port}", "--no-rt", "--log", str(d / "node.mcap")],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:

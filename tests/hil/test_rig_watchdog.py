@@ -12,27 +12,25 @@ from typing import Any
 
 import numpy as np
 import pytest
+from helpers.blocks import BlockHarness
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from brahma.errors import ConfigError
-from brahma.hil.remote_io import (
-    PARAMS_TOPIC,
-    SENSORS_TOPIC,
-    ZERO_CODE,
+from brahma.hil.remote_controller import PARAMS_TOPIC, SENSORS_TOPIC, RemoteController
+from brahma.hil.rig_boards import ZERO_CODE, RigBoardSet
+from brahma.hil.scenario import Scenario, reference_of
+from brahma.hil.target_params import default_values, param_specs
+from brahma.hil.watchdog import (
     CommandWatchdog,
     LagGuard,
     RealtimeLostError,
-    RemoteController,
-    RigBoardSet,
     TickLateness,
     WatchdogTripError,
 )
-from brahma.hil.scenario import Scenario
-from brahma.hil.schema import CommandCode, DacOut, ParamWrite, SensorsIn
-from brahma.hil.target_params import default_values, param_specs
 from brahma.io.encoder import EncoderModel
 from brahma.rt import ParamServer, TapSet
+from brahma.wire.schema import CommandCode, DacOut, ParamWrite, SensorsIn
 
 M, D, W = 4, 4, 2
 JOINTS = ("IV_theta3", "IV_theta4", "IV_theta5", "IV_theta6")
@@ -173,21 +171,27 @@ def make(policy="stop", first_command_s=1.0, lateness=None, max_lag_s=0.1):
     boards = RigBoardSet(M, encoder)
     boards.bring_up()
     params = ParamServer()
-    sc = Scenario(fingers="IV")
+    initial = default_values(Scenario(fingers="IV"), JOINTS, np.zeros((M, 3 * M)))
     for name, spec in param_specs(M).items():
-        params.declare(name, spec, default_values(sc, JOINTS, np.zeros((M, 3 * M)))[name])
+        params.declare(name, spec, initial[name])
     taps = TapSet()
-    for n in ("reference", "measured_angle", "error", "command", "dac_code", "counts"):
-        taps.add(n, (M,), capacity=4096)
 
     def add_tap(name, shape, unit, doc):
         return taps.add(name, shape, capacity=4096)
 
-    rc = RemoteController(link, boards, params, taps, encoder, add_tap, controller_node=2,
+    rc = RemoteController(link, boards, params, encoder, add_tap, joint_names=JOINTS,
+                          initial=initial, controller_node=2,
                           divisor=D, base_period_s=1e-3, watchdog_periods=W, policy=policy,
                           first_command_s=first_command_s, lateness=lateness,
                           max_lag_s=max_lag_s)
+    rc.harness = BlockHarness(rc, params, 1e-3)  # the target's controller task, by hand
     return rc, link, boards, taps, params
+
+
+def step(rc, t):
+    """The controller step as the target's diagram runs it: the counts and the reference in."""
+    rc.harness.step(t, rc.boards.read_counts(),
+                    reference_of(rc.param_server.snapshot(), t * 1e-3))
 
 
 def tick(rc, link, t, answer, codes=3000):
@@ -197,7 +201,7 @@ def tick(rc, link, t, answer, codes=3000):
         link.inboxes["ctl/dac"].q.append(Msg(DacOut((codes,) * M), t - 1))
     rc.hook(t)
     if t % D == 0:
-        rc.step(t, t * 1e-3)
+        step(rc, t)
 
 
 def test_commands_reach_the_pins_and_the_sensor_frames_go_out():
@@ -287,7 +291,7 @@ def test_parameter_changes_are_relayed_with_their_tick():
 def test_a_command_of_the_wrong_size_is_not_applied():
     rc, link, boards, _, _ = make()
     rc.hook(0)
-    rc.step(0, 0.0)
+    step(rc, 0)
     link.inboxes["ctl/dac"].q.append(Msg(DacOut((3000,) * (M + 1)), 0))
     rc.hook(1)
     assert rc.counts["bad_commands"] == 1 and np.all(boards.dac_codes() == ZERO_CODE)
@@ -309,7 +313,7 @@ def test_lag_guard_thresholds():
 
 def test_lateness_reports_the_lag(monkeypatch):
     clock = [0]
-    monkeypatch.setattr("brahma.hil.remote_io.now_ns", lambda: clock[0])
+    monkeypatch.setattr("brahma.hil.watchdog.now_ns", lambda: clock[0])
     late = TickLateness(1e-3)
     for k in range(10):
         clock[0] = k * 1_000_000 + 200_000 * (k % 2)  # jitter under a period: on time

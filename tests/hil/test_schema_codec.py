@@ -5,11 +5,11 @@ import zlib
 
 import numpy as np
 import pytest
+from helpers.link_peer import DAMAGE, damaged
 
 from brahma.errors import BrahmaError
-from brahma.hil import schema as sch
-from brahma.hil.linkpeer import DAMAGE, damaged
-from brahma.hil.schema import (
+from brahma.wire import schema as sch
+from brahma.wire.schema import (
     AckStatus,
     Command,
     CommandCode,

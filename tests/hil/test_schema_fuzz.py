@@ -8,8 +8,8 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from brahma.hil import schema as sch
-from brahma.hil.schema import Message, MessageError, decode, encode, frame
+from brahma.wire import schema as sch
+from brahma.wire.schema import Message, MessageError, decode, encode, frame
 
 
 def fuzz(n: int) -> settings:

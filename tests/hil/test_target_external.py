@@ -11,20 +11,21 @@ import time
 
 import numpy as np
 import pytest
+from helpers.target_process import TargetProcess
 
 from brahma.errors import ConfigError
-from brahma.hil.demo_target import ReadyProcess
-from brahma.hil.external import RunControlError
-from brahma.hil.external_protocol import ReplyStatus
-from brahma.hil.link import free_local_port
+from brahma.hil.external.protocol import ReplyStatus
+from brahma.hil.external.server import RunControlError
+from brahma.hil.external.target_control import HOLD_TAP, TargetControl
 from brahma.hil.scenario import EQ_4_17_STEPS, REFERENCE_KINDS, Scenario
-from brahma.hil.schema import NodeState
+from brahma.hil.spawn import ReadyProcess
 from brahma.hil.target import CONTROLLER_TAPS, PLANT_TAPS, Target, TargetOptions
-from brahma.hil.target_external import HOLD_TAP, TargetControl, TargetProcess
 from brahma.hil.target_params import param_specs
 from brahma.host.cli import main
 from brahma.host.client import ExternalModeClient, RejectedError
 from brahma.logs import read_log
+from brahma.wire.link import free_local_port
+from brahma.wire.schema import NodeState
 
 TOKEN = "target-ext-test-token"
 ZERO_CODE = 2048  # IP220 12-bit offset binary at 0 V

@@ -9,12 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from brahma.blocks.plant_node import PlantDivergedError, PlantNode, stable_substeps
+from brahma.blocks.servo_node import ServoNode
+from brahma.control.design import design_gain, eigenvalue_set
 from brahma.control.servo import ServoController
 from brahma.errors import ConfigError
-from brahma.hil.gain import design_gain, eigenvalue_set
-from brahma.hil.plant_node import PlantDivergedError, PlantNode, stable_substeps
 from brahma.hil.scenario import EQ_4_17_STEPS, Scenario, step_amplitudes
-from brahma.hil.servo_node import ServoNode
 from brahma.hil.target import Target, TargetOptions
 from brahma.hil.target_params import load_params_file, param_specs
 from brahma.io.codes import IP_BIPOLAR_10V_12BIT as DAC
@@ -188,7 +188,7 @@ def test_skipped_ticks_are_counted_as_lost_plant_time():
     target.boards.bring_up()
     for k in (0, 1, 2, 7, 8, 12):  # the executive skipped 3..6 and 9..11
         target.plant_task.step(k, k * 1e-3)
-    assert target.plant_task.lost == 7
+    assert target.plant_task.missed == 7
     assert _read(target, "joint_angle").ticks.tolist() == [0, 1, 2, 7, 8, 12]
 
 

@@ -11,8 +11,8 @@ from contextlib import contextmanager
 import numpy as np
 import pytest
 
-from brahma.hil.demo_target import ReadyProcess
-from brahma.hil.link import free_local_port
+from brahma.hil.spawn import ReadyProcess
+from brahma.wire.link import free_local_port
 
 CHROMIUM = "/usr/bin/chromium"
 requires_chromium = pytest.mark.skipif(

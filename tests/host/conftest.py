@@ -5,8 +5,8 @@ import time
 
 import numpy as np
 import pytest
+from helpers.demo_target import DemoTargetProcess, default_gain, motor_model
 
-from brahma.hil.demo_target import DemoTargetProcess, default_gain, motor_model
 from brahma.host.client import ExternalModeClient
 
 TOKEN = "host-test-token"

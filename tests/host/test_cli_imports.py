@@ -33,7 +33,7 @@ LIGHT_CONSTANTS = (
     ("brahma.sim.integrators", "METHODS", "brahma.sim.choices"),
     ("brahma.hil.scenario", "REFERENCE_KINDS", "brahma.hil.scenario_choices"),
     ("brahma.hil.scenario", "INTEGRATORS", "brahma.hil.scenario_choices"),
-    ("brahma.hil.external", "DEFAULT_PORT", "brahma.hil.external_defaults"),
+    ("brahma.hil.external.server", "DEFAULT_PORT", "brahma.hil.external.defaults"),
     ("brahma.host.client", "TOKEN_ENV", "brahma.host.client_defaults"),
     ("brahma.control.eigsets", "THESIS_EIGENVALUE_SETS", "brahma.control.choices"),
     ("brahma.host.dashboard", "Scope", "brahma.host.scopes"),

@@ -6,14 +6,14 @@ import time
 
 import numpy as np
 import pytest
+from helpers.demo_target import U_MAX, motor_model
 
 from brahma.control.augmented import augment_model, closed_loop
 from brahma.control.linear_model import make_linear_model, save_linear_model
 from brahma.errors import ConfigError
-from brahma.hil.demo_target import U_MAX, motor_model
-from brahma.hil.external_protocol import ReplyStatus
-from brahma.hil.schema import MessageError, NodeState, Reason
+from brahma.hil.external.protocol import ReplyStatus
 from brahma.host.client import ExternalModeClient, RejectedError
+from brahma.wire.schema import MessageError, NodeState, Reason
 
 
 def voltage_law(kp, e):

@@ -14,9 +14,10 @@ with warnings.catch_warnings():  # starlette's notice about httpx, the test clie
     from starlette.testclient import TestClient
     from starlette.websockets import WebSocketDisconnect
 
+from helpers.demo_target import motor_model
+
 from brahma.control.linear_model import save_linear_model
 from brahma.errors import ConfigError
-from brahma.hil.demo_target import motor_model
 from brahma.host.client import ExternalModeClient
 from brahma.host.dashboard import DashboardHub, Scope, create_app
 

@@ -5,9 +5,9 @@ in the streamed signals from its tick on, and the E-stop button drives the volta
 import numpy as np
 import pytest
 from browser_tools import blue_pixels, chromium_page, dashboard, reply, requires_chromium, wait_js
+from helpers.demo_target import U_MAX, motor_model
 
 from brahma.control.linear_model import save_linear_model
-from brahma.hil.demo_target import U_MAX, motor_model
 
 pytestmark = requires_chromium
 

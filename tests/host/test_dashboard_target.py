@@ -15,13 +15,13 @@ from browser_tools import (
     series,
     wait_js,
 )
+from helpers.target_process import TargetProcess
 
 from brahma.control.augmented import augment_model
 from brahma.control.eigenstructure import assign_eigenstructure
 from brahma.control.eigsets import parse_eigenvalues
 from brahma.control.linear_model import load_linear_model
 from brahma.hil.scenario import EQ_4_17_STEPS
-from brahma.hil.target_external import TargetProcess
 from brahma.host.cli import main
 from brahma.host.client import ExternalModeClient
 

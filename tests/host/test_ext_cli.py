@@ -4,9 +4,9 @@ import json
 
 import numpy as np
 import pytest
+from helpers.demo_target import motor_model
 
 from brahma.control.linear_model import save_linear_model
-from brahma.hil.demo_target import motor_model
 from brahma.host.cli import main
 
 

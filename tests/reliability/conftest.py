@@ -57,7 +57,7 @@ def ext_target():
     """`brahma target --ext` (fingers III, no RT settings) in its own process for one test
     module (not the session: its 1 kHz loop would load the machine for every later test); its
     stderr is kept (`.stderr()`), for the logged rejections."""
-    from brahma.hil.target_external import TargetProcess
+    from helpers.target_process import TargetProcess
 
     with TargetProcess(EXT_TOKEN, "--no-rt", "--duration", "600", "--fingers", "III",
                        "--status-every", "0") as proc:

@@ -13,8 +13,8 @@ import sys
 import threading
 
 from brahma.hil import device_model as dm
-from brahma.hil.device_node import DeviceNode, NodeConfig
-from brahma.hil.faults import FaultyLink
+from brahma.hil.nodes.device import DeviceNode, NodeConfig
+from brahma.wire.faults import FaultyLink
 
 
 def main() -> int:

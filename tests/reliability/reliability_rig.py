@@ -8,8 +8,8 @@ from pathlib import Path
 
 from helpers.device_process import DeviceNodeProcess
 
-from brahma.hil.faults import FaultyLink
-from brahma.hil.link import Link, free_local_port
+from brahma.wire.faults import FaultyLink
+from brahma.wire.link import Link, free_local_port
 
 DEADLINE_S = 20.0
 FAULT_DEVICE = Path(__file__).with_name("fault_device.py")

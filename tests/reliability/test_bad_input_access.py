@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 from reliability_rig import EXT_TOKEN
 
-from brahma.hil.external_protocol import ReplyStatus
-from brahma.hil.link import free_local_port
-from brahma.hil.schema import NodeState
+from brahma.hil.external.protocol import ReplyStatus
 from brahma.host.cli import main
 from brahma.host.client import ExternalModeClient, RejectedError
+from brahma.wire.link import free_local_port
+from brahma.wire.schema import NodeState
 
 WRONG = ["", "wrong", EXT_TOKEN + "x", EXT_TOKEN[:-1], EXT_TOKEN.upper(), "x" * 255]
 
@@ -82,7 +82,7 @@ def test_the_target_refuses_to_serve_off_loopback_unless_told(capsys, host):
 
 def test_a_target_without_a_given_token_generates_one_and_still_refuses_writes(capsys):
     # no --token and no BRAHMA_TOKEN: a random token is generated and printed, never "no auth"
-    from brahma.hil.target_external import TargetProcess
+    from helpers.target_process import TargetProcess
 
     with TargetProcess("", "--no-rt", "--duration", "30", "--fingers", "III",
                        "--status-every", "0") as proc:

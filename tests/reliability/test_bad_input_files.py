@@ -12,10 +12,10 @@ import tomllib
 
 import numpy as np
 import pytest
+from helpers.demo_target import motor_model
 
 from brahma.control.linear_model import save_linear_model
 from brahma.errors import ConfigError
-from brahma.hil.demo_target import motor_model
 from brahma.hil.rig import RIGS_DIR, bundled_rigs, load_rig, parse_rig
 from brahma.hil.target_params import load_params_file, param_specs
 from brahma.host.cli import main

@@ -14,8 +14,8 @@ import pytest
 from reliability_rig import DEADLINE_S, DEVICE_NODE, DeviceProcess, wait_for
 
 from brahma.hil.device_board import COMMAND_TOPIC, DAC_TOPIC, sensors_topic
-from brahma.hil.link import Link
-from brahma.hil.schema import (
+from brahma.wire.link import Link
+from brahma.wire.schema import (
     DEFAULT_MAX_BYTES,
     HEADER_BYTES,
     SCHEMA_VERSION,

@@ -12,13 +12,13 @@ import numpy as np
 import pytest
 from reliability_rig import EXT_TOKEN
 
-from brahma.hil.external import REQUEST_TOPIC, reply_topic
-from brahma.hil.external_protocol import ReplyStatus, SetParams, decode_body, encode_body
-from brahma.hil.link import Link
-from brahma.hil.schema import External, MessageError, NodeState, Reason
+from brahma.hil.external.protocol import ReplyStatus, SetParams, decode_body, encode_body
+from brahma.hil.external.server import REQUEST_TOPIC, reply_topic
 from brahma.hil.target_params import param_specs
 from brahma.host.client import RejectedError
 from brahma.rt.params import ParameterError, validate
+from brahma.wire.link import Link
+from brahma.wire.schema import External, MessageError, NodeState, Reason
 
 BAD_WRITES = [  # (name, value, status, words in the reason)
     ("reference.omega", [1.0, 2.0], ReplyStatus.BAD_VALUE, "got shape (2,)"),

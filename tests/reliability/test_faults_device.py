@@ -20,8 +20,8 @@ import pytest
 from reliability_rig import DEADLINE_S, DeviceProcess, wait_for
 
 from brahma.hil.device_board import DAC_TOPIC, DeviceCode, StaleStreamError
-from brahma.hil.faults import FaultSpec, decide, paused, topic_rng
 from brahma.io.driver import LifecycleState
+from brahma.wire.faults import FaultSpec, decide, paused, topic_rng
 
 PERIOD_S = 2e-3  # this side writes a DAC frame and reads the counter every 2 ms
 

@@ -9,7 +9,7 @@ import time
 
 import numpy as np
 
-from brahma.hil.schema import NodeState
+from brahma.wire.schema import NodeState
 
 DIVISOR = 4  # controller ticks per base tick
 

@@ -1,4 +1,4 @@
-"""The fault-injection layer (brahma.hil.faults): the spec string, the seeded decisions, the
+"""The fault-injection layer (brahma.wire.faults): the spec string, the seeded decisions, the
 publisher behind a spec (against a recording stand-in publisher), and a FaultyLink over a
 real loopback link, where the receiver's LinkStats must count exactly what was injected.
 
@@ -12,7 +12,7 @@ import time
 import pytest
 
 from brahma.errors import ConfigError
-from brahma.hil.faults import (
+from brahma.wire.faults import (
     FaultError,
     FaultSpec,
     FaultSpecError,
@@ -28,8 +28,8 @@ from brahma.hil.faults import (
     resume,
     topic_rng,
 )
-from brahma.hil.link import Link, free_local_port
-from brahma.hil.schema import NodeState, Severity, Status
+from brahma.wire.link import Link, free_local_port
+from brahma.wire.schema import NodeState, Severity, Status
 
 DEADLINE_S = 10.0
 

@@ -25,11 +25,12 @@ import numpy as np
 import pytest
 from reliability_rig import EXT_TOKEN
 
-from brahma.hil.faults import kill, paused
 from brahma.hil.launcher import Launcher, LaunchOptions, NodeProcess, plan_rig
-from brahma.hil.remote_io import REMOTE_TAPS
+from brahma.hil.remote_controller import REMOTE_TAPS
 from brahma.hil.rig import load_rig
+from brahma.host.client import ExternalModeClient
 from brahma.logs import read_log
+from brahma.wire.faults import kill, paused
 
 PERIODS, DIVISOR = 2, 4  # the bundled rigs' watchdog_periods, controller divisor
 
@@ -54,7 +55,7 @@ def classical(tmp_path):
                                   status_every_s=0))
     spawned = []
     try:
-        with Launcher(plan) as rig:
+        with Launcher(plan, connect=ExternalModeClient.connect) as rig:
             rig.start_run()
             yield plan, rig, spawned
     finally:  # the launcher stopped its own nodes; the controllers started here too
@@ -160,7 +161,7 @@ def test_a_killed_device_node_faults_the_run_to_0_volts(tmp_path, record):
     plan = plan_rig(load_rig("hybrid"), tmp_path,
                     LaunchOptions(token=EXT_TOKEN, duration_s=600, degrade=True, rt=False,
                                   status_every_s=0, grace_s=1.0))
-    with Launcher(plan) as rig:
+    with Launcher(plan, connect=ExternalModeClient.connect) as rig:
         rig.start_run()
         client = rig.connect_client()
         while client.status().tick < 1000:

@@ -17,6 +17,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
+from brahma.blocks.servo_node import ServoNode
 from brahma.errors import ConfigError
 from brahma.hil.safety import (
     SafetyLimits,
@@ -27,7 +28,6 @@ from brahma.hil.safety import (
     hook_target,
 )
 from brahma.hil.scenario import Scenario, step_amplitudes
-from brahma.hil.servo_node import ServoNode
 from brahma.hil.target import Target, TargetOptions
 from brahma.io.codes import IP_BIPOLAR_10V_12BIT
 from brahma.io.encoder import EncoderModel
@@ -190,7 +190,7 @@ def test_an_encoder_frozen_while_driven_is_stopped(record):
 
     def freeze(tick):  # from 0.3 s on the encoder of III_theta5 stops counting
         if tick >= 300:
-            frozen.setdefault("angle", target.plant.motor_angles(target.plant_task.state)[j])
+            frozen.setdefault("angle", target.plant.motor_angles(target.plant_state)[j])
             board.set_shaft_angle(ch, frozen["angle"])
 
     target.executive.add_boundary_hook(freeze)
@@ -275,14 +275,13 @@ def test_the_servo_clamp_holds_even_for_overflowing_gains():
     assert state.u[0] == 0.0 and codes[0] == 2048  # NaN (inf - inf) is the safe state, 0 V
 
 
-def test_the_monitor_reads_the_in_process_and_the_remote_controller():
-    class Remote:  # the fields of remote_io.RemoteController the monitor reads
-        measured, command = np.array([0.1]), np.array([2.0])
-
-    theta, u = controller_source(Remote())()
-    assert theta.tolist() == [0.1] and u.tolist() == [2.0]
+def test_the_monitor_reads_the_controller_blocks_outputs():
+    # the in-process servo and the rig's remote controller have the same output ports: the
+    # monitor reads those
     target = Target(Scenario(fingers="III"), AFAP)
-    theta, u = controller_source(target.controller_task)()
-    assert theta is target.controller_task.state.theta and u is target.controller_task.state.u
-    with pytest.raises(ConfigError, match="cannot read angles"):
-        controller_source(object())
+    theta, u = controller_source(target)()
+    assert theta is target.signal("measured_angle") and u is target.signal("command")
+    target.run(duration_s=0.6)  # past the step at 0.5 s
+    servo = target.diagram.state(target.controller).node
+    assert np.array_equal(theta, servo.theta) and np.array_equal(u, servo.u)
+    assert np.any(u != 0.0)

@@ -15,13 +15,13 @@ import time
 
 import numpy as np
 import pytest
+from helpers.target_process import TargetProcess
 from reliability_rig import EXT_TOKEN
 
-from brahma.hil.faults import kill
 from brahma.hil.target import CONTROLLER_TAPS, PLANT_TAPS
-from brahma.hil.target_external import TargetProcess
 from brahma.host.client import ExternalModeClient
 from brahma.logs import read_log
+from brahma.wire.faults import kill
 
 BOUND_S, SLACK_S = 0.1, 0.4
 

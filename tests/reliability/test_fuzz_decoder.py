@@ -16,9 +16,7 @@ from helpers.external_standins import StandInRunControl
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from brahma.hil import schema as sch
-from brahma.hil.external import ExternalModeServer
-from brahma.hil.external_protocol import (
+from brahma.hil.external.protocol import (
     ExtOp,
     GetStatus,
     ListParams,
@@ -28,9 +26,11 @@ from brahma.hil.external_protocol import (
     StreamRequest,
     encode_body,
 )
-from brahma.hil.link import Inbox, Link, free_local_port
-from brahma.hil.schema import DacOut, Message, encode
+from brahma.hil.external.server import ExternalModeServer
 from brahma.rt import ParamServer, ParamSpec, TapSet
+from brahma.wire import schema as sch
+from brahma.wire.link import Inbox, Link, free_local_port
+from brahma.wire.schema import DacOut, Message, encode
 
 FUZZ = settings(max_examples=700, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 TOKEN = "fuzz-token"

@@ -1,5 +1,5 @@
 """`brahma controller`: run a rig's controller node, the classical HIL's "control hardware"
-(spec §0, §7 H3; `brahma.hil.controller_node`), in this process."""
+(spec §0, §7 H3; `brahma.hil.nodes.controller`), in this process."""
 
 from __future__ import annotations
 
@@ -47,7 +47,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--ready-timeout-s", type=float, default=60.0,
                    help="seconds to wait for the target to connect (default 60)")
     p.add_argument("--inject", default=None, metavar="SPEC",
-                   help="link faults on this node's publishers (brahma.hil.faults spec, e.g. "
+                   help="link faults on this node's publishers (brahma.wire.faults spec, e.g. "
                         "drop=0.1,delay=2ms; nodes=... selects by rig node name)")
     p.add_argument("--node-name", default="controller",
                    help="this node's name in the rig, for --inject's nodes= (default "
@@ -65,15 +65,15 @@ def run(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from brahma.hil.controller_node import ControllerConfig, ControllerNode, serve
-    from brahma.hil.faults import open_link
-    from brahma.hil.remote_io import scenario_for
+    from brahma.blocks.servo_node import ServoNode
+    from brahma.hil.nodes.controller import ControllerConfig, ControllerNode, serve
     from brahma.hil.rig import load_rig
-    from brahma.hil.servo_node import ServoNode
+    from brahma.hil.scenario import scenario_for
     from brahma.hil.target_params import default_values, param_specs
     from brahma.io.encoder import EncoderModel
     from brahma.model.params import load_hand
     from brahma.rt.rtsetup import apply_node_rt, restore_thread
+    from brahma.wire.faults import open_link
 
     if not args.listen and not args.connect:
         raise UsageError("give at least one --listen or --connect endpoint")

@@ -111,7 +111,7 @@ def per_channel(args: argparse.Namespace) -> list[dict[str, Any]]:
 
 def run(args: argparse.Namespace) -> int:
     from brahma.hil import device_model as dm
-    from brahma.hil.device_node import NodeConfig, serve
+    from brahma.hil.nodes.device import NodeConfig, serve
     from brahma.model.params import load_hand
     from brahma.rt.rtsetup import apply_node_rt
 

@@ -13,11 +13,11 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from brahma.errors import UsageError
-from brahma.hil.external_defaults import DEFAULT_PORT
+from brahma.hil.external.defaults import DEFAULT_PORT
 from brahma.host.client_defaults import TOKEN_ENV
 
 if TYPE_CHECKING:
-    from brahma.hil.external_protocol import Ack, ParamInfo, RunReport
+    from brahma.hil.external.protocol import Ack, ParamInfo, RunReport
     from brahma.host.client import ExternalModeClient
 
 CONNECT_ENV = "BRAHMA_CONNECT"

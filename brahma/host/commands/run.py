@@ -84,7 +84,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "no guard (default 100)")
     p.add_argument("--inject", default=None, metavar="SPEC",
                    help="link faults on the publishers of the target and the controller node "
-                        "(brahma.hil.faults spec, e.g. drop=0.05,delay=2ms,nodes=controller; "
+                        "(brahma.wire.faults spec, e.g. drop=0.05,delay=2ms,nodes=controller; "
                         "docs/reliability.md)")
     p.add_argument("--no-report", action="store_true", help="skip the HTML report")
     p.set_defaults(func=run)
@@ -103,14 +103,9 @@ def run_dir_for(out: Path | None) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
-    from brahma.hil.launcher import (
-        Launcher,
-        LaunchError,
-        LaunchOptions,
-        describe_exit,
-        plan_rig,
-    )
+    from brahma.hil.launcher import Launcher, LaunchError, LaunchOptions, describe_exit, plan_rig
     from brahma.hil.rig import load_rig
+    from brahma.host.client import ExternalModeClient
 
     if args.params is not None and not args.params.is_file():
         raise UsageError(f"--params: no such file {args.params}")
@@ -123,7 +118,7 @@ def run(args: argparse.Namespace) -> int:
     if args.sync_wait_s < 0 or args.sync_wait_s >= 1:
         raise UsageError(f"--sync-wait-s: expected 0 <= S < 1, got {args.sync_wait_s}")
     if args.inject:
-        from brahma.hil.faults import as_spec
+        from brahma.wire.faults import as_spec
         as_spec(args.inject)  # a bad spec is refused here, naming the item
     rig = load_rig(args.rig)
     token = args.token or secrets.token_urlsafe(12)
@@ -148,7 +143,8 @@ def run(args: argparse.Namespace) -> int:
     if not args.token:
         print(f"  token (generated): {token}", file=out, flush=True)
     t0 = time.monotonic()
-    launcher = Launcher(plan, out=out, progress=_progress(args.duration, out))
+    launcher = Launcher(plan, out=out, progress=_progress(args.duration, out),
+                        connect=ExternalModeClient.connect)
     try:
         launcher.start()
     except LaunchError as e:

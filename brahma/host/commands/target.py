@@ -36,7 +36,7 @@ real-time settings that took effect. Exit code 0: completed or stopped; 1: fault
 reference.period, reference.duty, reference.omega, output.enable).
 
 --ext tcp/127.0.0.1:PORT serves External Mode while it runs (`brahma ext`, `brahma dashboard`;
-`brahma.hil.target_external`): parameters, signals, live timing, E-stop (outputs latched at 0 V
+`hil.external.target_control`): parameters, signals, live timing, E-stop (outputs latched at 0 V
 until reset), reset (re-arm, outputs held at 0 V), start (outputs live again), stop (ends the
 run). It prints one JSON line {"ready": true, ...} on stdout when the server listens."""
 
@@ -135,7 +135,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _check(args: argparse.Namespace) -> None:
-    from brahma.hil.target_external import check_endpoint
+    from brahma.hil.external.target_control import check_endpoint
     from brahma.model.plant import resolve_fingers
 
     if args.afap and args.duration is None:
@@ -187,7 +187,7 @@ def build_target(args: argparse.Namespace, task_wrapper: Any = None) -> Target:
 
 
 def run(args: argparse.Namespace) -> int:
-    from brahma.hil.target_external import TargetControl, run_external
+    from brahma.hil.external.target_control import TargetControl, run_external
 
     _check(args)
     stop = threading.Event()

@@ -1,6 +1,6 @@
 """A scripted remote node for the link's tests and benchmarks, run in its own process:
 
-    python -m brahma.hil.linkpeer --node 2 --rig test --listen tcp/127.0.0.1:7448 \\
+    python -m helpers.link_peer --node 2 --rig test --listen tcp/127.0.0.1:7448 \\
         --connect tcp/127.0.0.1:7447 --burst 0,1,crc,3
 
 It plays a device node: each DacOut on `dac` is answered at once (in Zenoh's thread) by a
@@ -20,8 +20,9 @@ import sys
 import time
 from collections.abc import Sequence
 
-from brahma.hil.link import Link
-from brahma.hil.schema import (
+from brahma.io.codes import IP_BIPOLAR_10V_12BIT
+from brahma.wire.link import Link
+from brahma.wire.schema import (
     ADC_MAX_CODE,
     HEADER_BYTES,
     MAGIC,
@@ -37,7 +38,6 @@ from brahma.hil.schema import (
     encode,
     frame,
 )
-from brahma.io.codes import IP_BIPOLAR_10V_12BIT
 
 TOPICS_OUT = ("sensors", "burst", "heartbeat")
 DAMAGE = ("bad_magic", "bad_version", "crc", "truncated", "extended", "unknown_kind",
@@ -126,7 +126,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m brahma.hil.linkpeer", description=__doc__,
+    p = argparse.ArgumentParser(prog="python -m helpers.link_peer", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--node", type=int, required=True)
     p.add_argument("--rig", default="default")

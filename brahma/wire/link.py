@@ -1,7 +1,7 @@
 """The network link between HIL nodes, on Zenoh (spec §0, §6; DESIGN: messaging).
 
 Peer mode with explicit TCP endpoints and no multicast scouting (the rig's machines are named,
-not discovered; the build machine has only loopback). Every message is `brahma.hil.schema`
+not discovered; the build machine has only loopback). Every message is `brahma.wire.schema`
 bytes on the key `brahma/<rig>/<topic>`.
 
     link = Link.open(1, rig="bench", listen=["tcp/127.0.0.1:7447"])
@@ -35,8 +35,8 @@ from typing import Any
 import zenoh
 
 from brahma.errors import BrahmaError, ConfigError
-from brahma.hil.linkstats import LatencyRecorder, LinkStats
-from brahma.hil.schema import (
+from brahma.rt.ports import Mailbox, Sample
+from brahma.wire.schema import (
     BROADCAST,
     DEFAULT_MAX_BYTES,
     FLAG_SIMULATED,
@@ -51,7 +51,7 @@ from brahma.hil.schema import (
     decode,
     encode,
 )
-from brahma.rt.ports import Mailbox, Sample
+from brahma.wire.stats import LatencyRecorder, LinkStats
 
 Clock = Callable[[], int]
 _CHUNK = r"[A-Za-z0-9_-]+"

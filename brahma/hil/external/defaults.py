@@ -1,4 +1,4 @@
-"""External Mode's default port, without `brahma.hil.external`'s imports (NumPy, the link);
+"""External Mode's default port, without `brahma.hil.external.server`'s imports (NumPy, the link);
 that module re-exports it, and `brahma ext` / `brahma dashboard` show it as --connect's default.
 """
 

@@ -9,16 +9,16 @@ the rig's other nodes over the link, with External Mode on the same link.
     rt.close()              # STOP to every node, External Mode and the link closed
 
 What the rig changes in the target:
-- controller on a controller node: `remote_io.RemoteController` replaces the in-process
+- controller on a controller node: `remote_controller.RemoteController` replaces the in-process
   controller task (counts out, DAC codes in, the watchdog, the parameter relay);
-- physical joints: `remote_io.RigBoardSet` sends their DAC codes to the device nodes and reads
-  their counters, and `remote_io.HybridCoupling` moves the simulated finger with them;
-- External Mode's run control is `brahma.hil.target_external.TargetControl` (E-stop: 0 V from
+- physical joints: `rig_boards.RigBoardSet` sends their DAC codes to the device nodes and reads
+  their counters, and `rig_boards.HybridCoupling` moves the simulated finger with them;
+- External Mode's run control is `external.target_control.TargetControl` (E-stop: 0 V from
   the next controller step, relayed to the controller node as ESTOP; RESET then START re-arm
   it, the node's servo reset). A target runs once.
 
 Run as a process (what the launcher starts):
-    python -m brahma.hil.rig_target --rig classical --listen tcp/127.0.0.1:7447 --token T \\
+    python -m brahma.hil.nodes.target --rig classical --listen tcp/127.0.0.1:7447 --token T \\
         --duration 10 --log target.mcap
 It prints {"ready": true, ...} on stdout once every node answered ({"ready": false, "error",
 "missing": [nodes]} and exit 2 if not), runs at once (--wait-start: once a line "start"
@@ -43,33 +43,30 @@ from typing import Any, TextIO
 
 from brahma.errors import BrahmaError, ConfigError, UsageError
 from brahma.hil.device_board import COMMAND_TOPIC, DeviceLinkError
-from brahma.hil.external import ExternalModeServer, RunControlError
-from brahma.hil.faults import open_link
-from brahma.hil.launcher import TARGET_ID, device_channels, device_process_name, node_ids
-from brahma.hil.remote_io import (
+from brahma.hil.external.server import ExternalModeServer, RunControlError
+from brahma.hil.external.target_control import TargetControl
+from brahma.hil.remote_controller import (
     PARAMS_TOPIC,
     REMOTE_TAPS,
     SENSORS_TOPIC,
     ControllerCode,
-    HybridCoupling,
     RemoteController,
-    RigBoardSet,
-    TickLateness,
     controller_link_report,
-    scenario_for,
 )
-from brahma.hil.rig import Rig, load_rig
-from brahma.hil.scenario import Scenario
-from brahma.hil.schema import BROADCAST, AckStatus, Command, CommandCode, ParamWrite, SensorsIn
+from brahma.hil.rig import TARGET_ID, Rig, device_channels, device_process_name, load_rig, node_ids
+from brahma.hil.rig_boards import HybridCoupling, RigBoardSet
+from brahma.hil.scenario import Scenario, scenario_for
 from brahma.hil.target import Target, TargetOptions, TargetResult
-from brahma.hil.target_external import TargetControl
 from brahma.hil.target_params import ParamsFile, load_params_file, param_specs
+from brahma.hil.watchdog import TickLateness
 from brahma.io.encoder import EncoderModel
 from brahma.io.quadrature import QuadratureBoard
 from brahma.model.params import HandModel, load_hand
 from brahma.rt import OverrunPolicy, RtSettings, RunStatus
 from brahma.rt.rtsetup import apply_thread, restore_thread
 from brahma.rt.threads import NamedThread
+from brahma.wire.faults import open_link
+from brahma.wire.schema import BROADCAST, AckStatus, Command, CommandCode, ParamWrite, SensorsIn
 
 
 class NodeMissingError(BrahmaError):
@@ -86,7 +83,7 @@ class RigTargetOptions:
     "stop" the run (default) or "degrade" (0 V until commands return). sync_wait_s: how long a
     controller tick waits for its command (0: none, commands act from the tick after they
     arrive; docs/rig.md). first_command_s: the watchdog's start allowance. max_lag_s: past this
-    lag behind real time the outputs go to 0 V (`remote_io.LagGuard`; 0: no guard)."""
+    lag behind real time the outputs go to 0 V (`watchdog.LagGuard`; 0: no guard)."""
 
     listen: str
     token: str
@@ -98,7 +95,7 @@ class RigTargetOptions:
     max_lag_s: float = 0.1
     ready_timeout_s: float = 30.0
     link_priority: int | None = 50  # SCHED_FIFO of the link's threads when rt is requested
-    inject: str | None = None  # link faults on this node's publishers (`brahma.hil.faults`)
+    inject: str | None = None  # link faults on this node's publishers (`brahma.wire.faults`)
     target: TargetOptions = field(default_factory=TargetOptions)
 
 
@@ -156,7 +153,7 @@ class RigTarget:
             ex = self.target.executive
             if self.devices:
                 self.coupling = HybridCoupling(self.boards, self.target.plant,
-                                               self.target.plant_task.state,
+                                               self.target.plant_state,
                                                scenario.base_period_s,
                                                window=rig.controller_divisor,
                                                lateness=self.lateness)
@@ -192,14 +189,15 @@ class RigTarget:
     def _remote_controller(self, target: Target) -> RemoteController:
         o = self.options
         self.rc = RemoteController(
-            self.link, self.boards, target.params, target.taps, target.plant.encoder,
-            target.add_tap, controller_node=self.ids[self.rig.controller],
+            self.link, self.boards, target.params, target.plant.encoder,
+            target.add_tap, joint_names=target.joint_names, initial=target.initial,
+            controller_node=self.ids[self.rig.controller],
             divisor=self.rig.controller_divisor, base_period_s=target.scenario.base_period_s,
             watchdog_periods=self.rig.watchdog_periods, policy=o.policy,
             sync_wait_s=o.sync_wait_s, first_command_s=o.first_command_s,
             lateness=self.lateness, max_lag_s=o.max_lag_s)
         self.rc.log_event = self._log_event
-        return self.rc  # type: ignore[return-value]
+        return self.rc
 
     def _log_event(self, event: dict[str, Any]) -> None:
         print(f"[target] {event.get('text') or event}", file=self.out, flush=True)
@@ -376,7 +374,7 @@ class RigTarget:
 # ----------------------------------------------------------------------------- process
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m brahma.hil.rig_target",
+    p = argparse.ArgumentParser(prog="python -m brahma.hil.nodes.target",
                                 description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--rig", required=True, help="bundled rig name or rig TOML file")
@@ -405,7 +403,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--params", type=Path, default=None)
     p.add_argument("--hand", type=Path, default=None)
     p.add_argument("--inject", default=None, metavar="SPEC",
-                   help="link faults on this node's publishers (brahma.hil.faults spec)")
+                   help="link faults on this node's publishers (brahma.wire.faults spec)")
     p.add_argument("--wait-start", action="store_true",
                    help="after READY, wait for a line 'start' on stdin before running")
     return p

@@ -5,7 +5,7 @@ side cannot be told from dedicated control hardware: DAC codes out (IP220, 12 bi
 counter readings (IP-Quadrature, signed 24 bit, any number of channels) and ADC codes (IP320,
 12 bit) in. Besides those: heartbeat, command, parameter write and acknowledgement (External
 Mode: name, dtype, shape, data), status/fault report, and ping/pong for round trips. EXTERNAL
-carries the External Mode protocol between host and target (`brahma.hil.external_protocol`
+carries the External Mode protocol between host and target (`brahma.hil.external.protocol`
 defines and validates its operations; here it is an operation code and opaque bytes).
 
 Every message is one fixed little-endian header followed by the kind's payload:
@@ -558,7 +558,7 @@ class Pong:
 @dataclass(frozen=True, slots=True)
 class External:
     """An External Mode message: operation code `op` (u8) and its payload `data`, whose layout
-    and checks belong to `brahma.hil.external_protocol`."""
+    and checks belong to `brahma.hil.external.protocol`."""
 
     KIND: ClassVar[Kind] = Kind.EXTERNAL
     op: int

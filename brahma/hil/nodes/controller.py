@@ -1,10 +1,10 @@
 """The controller node: the servo controller as its own process, the rig's "control hardware"
 (classical HIL, spec §0, §7 H3; thesis Fig. 5.1). The target reaches it through
-`brahma.hil.remote_io` (protocol there): each controller period the target sends the
+`brahma.hil.remote_controller` (protocol there): each controller period the target sends the
 IP-Quadrature readings (SENSORS_IN) and the node answers with the IP220 codes (DAC_OUT) for
 the same tick, so on the link it cannot be told from dedicated control hardware.
 
-The controller is `brahma.hil.servo_node.ServoNode`, the same object the target runs in process.
+The controller is `brahma.blocks.servo_node.ServoNode`, the same object the target runs in process.
 The node steps once per sensor frame, in the link's receive thread (no thread hand-off on the
 path from counts to codes), with the parameters (K, reference.*, output.enable) the target
 relays: a change the target made at tick k is applied at the first frame of tick >= k processed
@@ -32,23 +32,28 @@ from typing import Any, TextIO
 
 import numpy as np
 
+from brahma.blocks.servo_node import ServoNode, ServoNodeState
 from brahma.errors import ConfigError
 from brahma.hil.device_board import COMMAND_TOPIC
-from brahma.hil.link import Link
-from brahma.hil.linkstats import LatencyRecorder
 from brahma.hil.logpump import LogPump
-from brahma.hil.remote_io import (
+from brahma.hil.remote_controller import (
     ACKS_TOPIC,
     COMMANDS_TOPIC,
     HEARTBEAT_TOPIC,
     PARAMS_TOPIC,
     SENSORS_TOPIC,
     STATUS_TOPIC,
-    ZERO_CODE,
     ControllerCode,
-    reference_of,
 )
-from brahma.hil.schema import (
+from brahma.hil.rig_boards import ZERO_CODE
+from brahma.hil.scenario import reference_of
+from brahma.logs import RunLogWriter
+from brahma.rt.params import ParameterError, ParamServer, ParamSpec, validate
+from brahma.rt.signals import stop_on_signals
+from brahma.rt.taps import TapSet
+from brahma.rt.timing import now_ns
+from brahma.wire.link import Link
+from brahma.wire.schema import (
     AckStatus,
     Command,
     CommandCode,
@@ -63,12 +68,7 @@ from brahma.hil.schema import (
     Status,
     commands_for,
 )
-from brahma.hil.servo_node import ServoNode, ServoNodeState
-from brahma.logs import RunLogWriter
-from brahma.rt.params import ParameterError, ParamServer, ParamSpec, validate
-from brahma.rt.signals import stop_on_signals
-from brahma.rt.taps import TapSet
-from brahma.rt.timing import now_ns
+from brahma.wire.stats import LatencyRecorder
 
 EXIT_OK, EXIT_IDLE, EXIT_TARGET_LOST = 0, 3, 4
 NODE_TAPS = ("reference", "measured_angle", "error", "command", "dac_code", "counts",

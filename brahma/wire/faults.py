@@ -47,8 +47,8 @@ from dataclasses import dataclass, fields
 from typing import Any, Protocol
 
 from brahma.errors import BrahmaError, ConfigError
-from brahma.hil.link import Clock, Link, LinkConfig
 from brahma.rt.threads import NamedThread
+from brahma.wire.link import Clock, Link, LinkConfig
 
 _UNITS_S = {"ns": 1e-9, "us": 1e-6, "ms": 1e-3, "s": 1.0}
 _DURATION = re.compile(r"(\d+(?:\.\d*)?|\.\d+)(ns|us|ms|s)")

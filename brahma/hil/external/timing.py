@@ -11,7 +11,7 @@ late by the smallest latency seen, so overruns are, if anything, under-counted b
 
 from __future__ import annotations
 
-from brahma.hil.external_protocol import TaskTiming
+from brahma.hil.external.protocol import TaskTiming
 from brahma.rt.stats import TimingRecorder
 from brahma.rt.task import Task
 from brahma.rt.timing import now_ns

@@ -64,8 +64,13 @@ from brahma.hil.device_board import (
     sensors_topic,
     status_topic,
 )
-from brahma.hil.link import Link, LinkConfig
-from brahma.hil.schema import (
+from brahma.io.counter import to_signed
+from brahma.io.dac import DacBoard
+from brahma.rt.signals import stop_on_signals
+from brahma.rt.stats import TimingRecorder
+from brahma.rt.timing import now_ns, wait_until
+from brahma.wire.link import Link, LinkConfig
+from brahma.wire.schema import (
     Command,
     CommandCode,
     DacOut,
@@ -77,11 +82,6 @@ from brahma.hil.schema import (
     Status,
     commands_for,
 )
-from brahma.io.counter import to_signed
-from brahma.io.dac import DacBoard
-from brahma.rt.signals import stop_on_signals
-from brahma.rt.stats import TimingRecorder
-from brahma.rt.timing import now_ns, wait_until
 
 EXIT_OK, EXIT_IDLE = 0, 3
 _OVERRUN_REPORT_NS = 1_000_000_000  # at most one overrun status per second

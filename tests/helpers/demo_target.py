@@ -1,6 +1,6 @@
 """A small real-time target with External Mode, for tests and demos (until `brahma target`).
 
-    python -m brahma.hil.demo_target --listen tcp/127.0.0.1:7450 --token s3cret --autostart
+    python -m helpers.demo_target --listen tcp/127.0.0.1:7450 --token s3cret --autostart
 
 Plant (1 kHz): the reduced DC motor model of the Appendix C servo (Maxon RE 25 data of spec §3,
 armature as a gain) with a load inertia, state [θ, ω], first order in speed, discretized exactly
@@ -22,15 +22,12 @@ import argparse
 import json
 import os
 import signal
-import subprocess
 import sys
-import tempfile
 import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Self
 
 import numpy as np
 from scipy.linalg import expm
@@ -41,14 +38,16 @@ from brahma.control.eigenstructure import assign_eigenstructure
 from brahma.control.linear_model import LinearModel, make_linear_model, save_linear_model
 from brahma.control.references import half_wave_sine, pulse
 from brahma.control.servo import ServoController
-from brahma.hil.external import DEFAULT_PORT, ExternalModeServer, RunControlError
-from brahma.hil.external_protocol import RunReport
-from brahma.hil.external_timing import TimedTask
-from brahma.hil.link import free_local_port
-from brahma.hil.schema import NodeState
+from brahma.hil.external.protocol import RunReport
+from brahma.hil.external.server import DEFAULT_PORT, ExternalModeServer, RunControlError
+from brahma.hil.external.timing import TimedTask
+from brahma.hil.spawn import ReadyProcess
 from brahma.rt import Executive, ExecutiveConfig, ParamServer, ParamSpec, RtSettings, TapSet
 from brahma.rt.result import RunResult, RunStatus
 from brahma.rt.threads import NamedThread
+from brahma.wire.link import free_local_port
+from brahma.wire.schema import NodeState
+from helpers import helpers_env
 
 BASE_RATE_HZ = 1000.0
 CONTROL_DIVISOR = 4  # 250 Hz, Ts = 4 ms
@@ -279,51 +278,6 @@ class DemoTarget:
         return RunReport(state, self.tick, text, tuple(t.timing() for t in self.timed))
 
 
-class ReadyProcess:
-    """A child process that prints one JSON line {"ready": true, ...} on stdout when it is up
-    (the demo target, `brahma dashboard`); its stderr goes to a temporary file."""
-
-    def __init__(self, cmd: Sequence[str], ready_timeout_s: float = 30.0) -> None:
-        self._stderr = tempfile.TemporaryFile(mode="w+")
-        self.proc = subprocess.Popen(list(cmd), stdin=subprocess.DEVNULL,
-                                     stdout=subprocess.PIPE, stderr=self._stderr, text=True)
-        line: list[str] = []
-        reader = threading.Thread(target=lambda: line.append(self.proc.stdout.readline()),
-                                  daemon=True)
-        reader.start()
-        reader.join(ready_timeout_s)
-        try:
-            self.ready = json.loads(line[0]) if line else {}
-        except json.JSONDecodeError:
-            self.ready = {}
-        if self.ready.get("ready") is not True:
-            self.close()
-            raise RuntimeError(f"{' '.join(cmd[:4])} did not start: {self.stderr()[-2000:]}")
-
-    def stderr(self) -> str:
-        self._stderr.seek(0)
-        return self._stderr.read()
-
-    def close(self) -> int | None:
-        """SIGTERM, then SIGKILL after 5 s; returns the exit code."""
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(5.0)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(5.0)
-        if self.proc.stdout is not None:
-            self.proc.stdout.close()
-        return self.proc.returncode
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-
 class DemoTargetProcess(ReadyProcess):
     """The demo target in a child process, for tests and benchmarks:
 
@@ -335,13 +289,13 @@ class DemoTargetProcess(ReadyProcess):
                  ready_timeout_s: float = 30.0, idle_timeout_s: float = 300.0) -> None:
         self.endpoint = f"tcp/127.0.0.1:{port or free_local_port()}"
         self.token = token
-        super().__init__([sys.executable, "-m", "brahma.hil.demo_target", "--listen",
+        super().__init__([sys.executable, "-m", "helpers.demo_target", "--listen",
                           self.endpoint, f"--token={token}", "--idle-timeout-s",
-                          str(idle_timeout_s), *args], ready_timeout_s)
+                          str(idle_timeout_s), *args], ready_timeout_s, env=helpers_env())
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m brahma.hil.demo_target", description=__doc__,
+    p = argparse.ArgumentParser(prog="python -m helpers.demo_target", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--listen", action="append", default=None,
                    help=f"endpoint (default tcp/127.0.0.1:{DEFAULT_PORT})")

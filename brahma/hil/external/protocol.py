@@ -1,7 +1,7 @@
 """The External Mode protocol between host and target (spec §0, §6; thesis §5: Simulink External
 Mode, "update model parameters instantly, without stopping the simulation").
 
-Every External Mode message is one link message of kind EXTERNAL (`brahma.hil.schema.External`):
+Every External Mode message is one link message of kind EXTERNAL (`brahma.wire.schema.External`):
 the link header (sender, per-topic seq, tick, stamp, CRC) and then `op` (u8) and the op's payload,
 little-endian, laid out below. A reply names the request it answers by the request's `seq`.
 
@@ -33,7 +33,7 @@ from typing import Any, ClassVar, Self
 
 import numpy as np
 
-from brahma.hil.schema import (
+from brahma.wire.schema import (
     CommandCode,
     External,
     Kind,

@@ -1,5 +1,5 @@
 """External Mode on the target (`brahma target --ext`; spec §0, §6, thesis §5): the server of
-`brahma.hil.external` attached to a `Target`, and the target's `RunControl`.
+`brahma.hil.external.server` attached to a `Target`, and the target's `RunControl`.
 
     control = TargetControl()
     target = Target(scenario, options, task_wrapper=control.wrap)
@@ -43,15 +43,14 @@ from collections.abc import Sequence
 from typing import TextIO
 
 from brahma.errors import ConfigError
-from brahma.hil.demo_target import ReadyProcess
-from brahma.hil.external import ExternalModeServer, RunControlError, check_loopback
-from brahma.hil.external_protocol import RunReport
-from brahma.hil.external_timing import TimedTask
-from brahma.hil.link import LinkConfig, free_local_port
-from brahma.hil.schema import NodeState
+from brahma.hil.external.protocol import RunReport
+from brahma.hil.external.server import ExternalModeServer, RunControlError, check_loopback
+from brahma.hil.external.timing import TimedTask
 from brahma.hil.target import CONTROLLER_TAPS, PLANT_TAPS, Target, TargetResult
 from brahma.logs import LogError
 from brahma.rt import RunStatus, Tap, Task
+from brahma.wire.link import LinkConfig
+from brahma.wire.schema import NodeState
 
 HOLD_TAP = "output_hold"
 _ENDED = "the run has ended (a target runs once): launch a new brahma target"
@@ -271,18 +270,3 @@ def run_external(target: Target, control: TargetControl, endpoint: str, token: s
         out.write(json.dumps(ready) + "\n")
         out.flush()
         return control.run(duration_s)
-
-
-class TargetProcess(ReadyProcess):
-    """`brahma target --ext` in a child process, for tests and benchmarks:
-
-        with TargetProcess("s3cret", "--no-rt", "--duration", "20") as target:
-            client = ExternalModeClient.connect(target.endpoint, token="s3cret")
-    """
-
-    def __init__(self, token: str, *args: str, port: int | None = None,
-                 ready_timeout_s: float = 60.0) -> None:
-        self.endpoint = f"tcp/127.0.0.1:{port or free_local_port()}"
-        self.token = token
-        super().__init__([sys.executable, "-m", "brahma.host.cli", "target", "--ext",
-                          self.endpoint, f"--token={token}", *args], ready_timeout_s)

@@ -14,7 +14,7 @@ blocking the writer) and the target's `RunControl`.
 
 Access: every write and every command (E-stop included) needs the token, compared with
 `hmac.compare_digest`; reads (listings, status, streams) are open. Rejected attempts are counted,
-logged (logger "brahma.hil.external") and passed to `on_reject`. Endpoints must be loopback
+logged (logger "brahma.hil.external.server") and passed to `on_reject`. Endpoints must be loopback
 unless `allow_remote=True`. A malformed request is counted and, when its sender is known (the
 link header decoded), answered with BAD_REQUEST.
 
@@ -38,8 +38,8 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from brahma.errors import BrahmaError, ConfigError
-from brahma.hil.external_defaults import DEFAULT_PORT
-from brahma.hil.external_protocol import (
+from brahma.hil.external.defaults import DEFAULT_PORT
+from brahma.hil.external.protocol import (
     VALUE_REASONS,
     Ack,
     ExtBody,
@@ -60,8 +60,11 @@ from brahma.hil.external_protocol import (
     decode_body,
     encode_body,
 )
-from brahma.hil.link import Link
-from brahma.hil.schema import (
+from brahma.rt.params import ParameterError, ParamServer
+from brahma.rt.taps import TapSet
+from brahma.rt.threads import NamedThread
+from brahma.wire.link import Link
+from brahma.wire.schema import (
     HEADER_BYTES,
     CommandCode,
     External,
@@ -69,11 +72,8 @@ from brahma.hil.schema import (
     MessageError,
     NodeState,
 )
-from brahma.rt.params import ParameterError, ParamServer
-from brahma.rt.taps import TapSet
-from brahma.rt.threads import NamedThread
 
-log = logging.getLogger("brahma.hil.external")
+log = logging.getLogger("brahma.hil.external.server")
 
 REQUEST_TOPIC = "ext/request"
 SERVER_NODE = 0
@@ -138,7 +138,7 @@ class _Stream:
 def _ticking(report: RunReport) -> bool:
     """Whether the loop behind a run report is ticking, so a write applies at its next tick
     boundary: RUNNING, or READY / ESTOP with a tick (the outputs held or latched at 0 V on a
-    live loop, as `brahma.hil.target_external.TargetControl` reports them; READY or ESTOP
+    live loop, as `brahma.hil.external.target_control.TargetControl` reports them; READY or ESTOP
     before the first tick, tick -1, is a run not begun)."""
     return report.state == NodeState.RUNNING or (
         report.state in (NodeState.READY, NodeState.ESTOP) and report.tick >= 0)
