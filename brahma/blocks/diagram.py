@@ -152,6 +152,11 @@ class DiagramBuilder:
         self.params = ParamServer()  # declared at build; blocks may keep it before
         self.taps = TapSet()  # the exported taps are added at build
 
+    def task_of(self, name: str) -> str:
+        """The task a block was added to."""
+        self.block(name)
+        return self._task_of[name]
+
     def block(self, name: str) -> Block:
         for b in self._blocks:
             if b.name == name:

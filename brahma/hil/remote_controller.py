@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 
 from brahma.blocks.block import Block, Context
+from brahma.blocks.reference import reference_param_specs
 from brahma.blocks.servo import servo_param_specs
 from brahma.errors import ConfigError
 from brahma.hil.device_board import COMMAND_TOPIC
@@ -131,6 +132,8 @@ class RemoteController(Block):
         j = joint_names
         for key, spec in servo_param_specs(len(j)).items():  # relayed to the node's servo
             self.declare_param(key, spec, initial[key])
+        # the node's own parameters (its servo's and its reference's): the ones it is sent
+        self.relayed = frozenset((*servo_param_specs(len(j)), *reference_param_specs(len(j))))
         self.declare_input("counts", len(j), "counter reading", j, dtype="int64")
         self.declare_input("theta_ref", len(j), "rad", j)
         self.declare_output("dac_codes", len(j), "IP220 code", j, dtype="int64",
@@ -338,8 +341,9 @@ class RemoteController(Block):
         if self._param_cursor < log.first:  # more changes in one period than the log keeps
             self.counts["params_not_relayed"] += log.first - self._param_cursor
         for rec in log[self._param_cursor:end]:
-            self.link.publish(PARAMS_TOPIC, ParamWrite(rec.name, rec.value), tick=rec.tick)
-            self.counts["params_relayed"] += 1
+            if rec.name in self.relayed:
+                self.link.publish(PARAMS_TOPIC, ParamWrite(rec.name, rec.value), tick=rec.tick)
+                self.counts["params_relayed"] += 1
         self._param_cursor = end
 
     def skip_relayed(self) -> None:

@@ -8,16 +8,23 @@ or physical (thesis Fig. 1.1, §0 configurations), the rates and the link endpoi
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from brahma.errors import ConfigError
 from brahma.files import read_toml
+from brahma.hil.rig_blocks import BlockEntry, parse_blocks
 from brahma.model.params import FINGERS, JOINTS
 from brahma.model.urdf import select_fingers
 
 RIGS_DIR = Path(__file__).parent / "rigs"
+# what serves a joint's DAC and encoder channel (ros2_control's hardware plugin, chosen here)
+SIMULATED = "ip_quadrature"
+INTERFACES = {SIMULATED: "simulated IP220 + IP-Quadrature boards in the target",
+              "device_link": "a device node over the rig link (brahma device)",
+              "canopen": "a CiA 402 drive over CANopen"}
+PLANNED = ("canopen",)  # named, refused until its backend exists
 SCHEMA_VERSION = 1
 ROLES = ("target", "controller", "device", "host")
 _NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
@@ -49,6 +56,8 @@ class Rig:
     watchdog_periods: int  # controller periods without a command before the safe state
     loss_threshold: float  # fraction of commands lost (over a window) before the safe state
     path: Path | None
+    interfaces: dict[str, str] = field(default_factory=dict)  # joint -> its channel's interface
+    blocks: tuple[BlockEntry, ...] = ()  # blocks the rig adds to the target's diagram
 
     @property
     def joint_names(self) -> list[str]:
@@ -134,17 +143,26 @@ def _nodes(table: dict) -> dict[str, Node]:
 
 
 def _actuators(entries: Any, joints: list[str], nodes: dict[str, Node],
-               target: str) -> dict[str, str]:
-    """Every joint's actuator is simulated in the target unless a [[actuators]] entry says
-    which device node provides it (a device node may drive several channels, like a
-    multi-axis drive). A joint wired twice is an error."""
+               target: str) -> tuple[dict[str, str], dict[str, str]]:
+    """Every joint's actuator is simulated in the target (interface "ip_quadrature") unless an
+    [[actuators]] entry says which device node provides it and through which interface
+    (`INTERFACES`; default "device_link"; a device node may drive several channels, like a
+    multi-axis drive). A joint wired twice is an error. Returns joint -> node, -> interface."""
     wiring = dict.fromkeys(joints, target)
+    interfaces = dict.fromkeys(joints, SIMULATED)
     wired_by: dict[str, int] = {}
     if not isinstance(entries, list):
         raise ConfigError("actuators: expected a list of [[actuators]] tables")
     for i, entry in enumerate(entries):
         where = f"actuators[{i}]"
-        _keys(entry, where, {"joint", "node"})
+        _keys(entry, where, {"joint", "node"}, {"interface"})
+        interface = entry.get("interface", "device_link")
+        if interface not in INTERFACES or interface == SIMULATED:
+            raise ConfigError(f"{where}.interface: expected one of "
+                              f"{sorted(set(INTERFACES) - {SIMULATED})}, got {interface!r}")
+        if interface in PLANNED:
+            raise ConfigError(f"{where}.interface: {interface!r} ({INTERFACES[interface]}) is "
+                              "not available yet; use 'device_link'")
         joint, node = entry["joint"], entry["node"]
         for key, value in (("joint", joint), ("node", node)):
             if not isinstance(value, str):
@@ -162,13 +180,14 @@ def _actuators(entries: Any, joints: list[str], nodes: dict[str, Node],
                               f"actuators[{wired_by[joint]}])")
         wired_by[joint] = i
         wiring[joint] = node
-    return wiring
+        interfaces[joint] = interface
+    return wiring, interfaces
 
 
 def parse_rig(data: dict, path: Path | None = None) -> Rig:
     """Validate a parsed rig tree."""
     _keys(data, "rig file", {"schema_version", "name", "plant", "rates", "controller", "nodes"},
-          {"description", "actuators", "link"})
+          {"description", "actuators", "link", "blocks"})
     if type(data["schema_version"]) is not int or data["schema_version"] != SCHEMA_VERSION:
         raise ConfigError(f"schema_version: expected {SCHEMA_VERSION}, "
                           f"got {data['schema_version']!r}")
@@ -200,7 +219,7 @@ def parse_rig(data: dict, path: Path | None = None) -> Rig:
         raise ConfigError(f"controller.node: {ctrl['node']!r} has role "
                           f"{nodes[ctrl['node']].role!r}; expected 'target' or 'controller'")
     joints = [f"{f}_{j}" for f in fingers for j in JOINTS]
-    actuators = _actuators(data.get("actuators", []), joints, nodes, target)
+    actuators, interfaces = _actuators(data.get("actuators", []), joints, nodes, target)
     unused = [n.name for n in nodes.values()
               if n.role == "device" and n.name not in actuators.values()]
     if unused:
@@ -218,7 +237,8 @@ def parse_rig(data: dict, path: Path | None = None) -> Rig:
     return Rig(name=name, description=description, fingers=fingers, coupling=coupling,
                base_hz=base, plant_divisor=plant_div, controller_divisor=ctrl_div,
                controller=ctrl["node"], actuators=actuators, nodes=nodes,
-               watchdog_periods=watchdog, loss_threshold=float(loss), path=path)
+               watchdog_periods=watchdog, loss_threshold=float(loss), path=path,
+               interfaces=interfaces, blocks=parse_blocks(data.get("blocks", [])))
 
 
 def bundled_rigs() -> list[str]:

@@ -28,6 +28,7 @@ __all__ = ["EQ_4_17_FINGERS", "EQ_4_17_STEPS", "REFERENCE_KINDS", "Scenario", "r
 
 if TYPE_CHECKING:
     from brahma.hil.rig import Rig
+    from brahma.hil.rig_blocks import BlockEntry
 
 # Eq. 4.17, rad, one per joint in the order III theta3..theta6, IV theta3..theta6, V theta3..theta6
 # (read from a mangled print; 0.31 and 0.61 are the uncertain entries, spec §4).
@@ -66,6 +67,7 @@ class Scenario:
         closed loop it stays within 1e-3 rad of RK4 with 20 substeps.
     base_rate_hz, controller_divisor: plant at the base rate, controller every divisor-th tick
         (1 kHz and 4: the 4 ms of the thesis's generated code, Appendix C).
+    blocks: extra blocks of the target's diagram (`brahma.hil.rig_blocks`, a rig's `blocks`).
     """
 
     fingers: str = "III,IV,V"
@@ -83,6 +85,7 @@ class Scenario:
     substeps: int | None = None
     base_rate_hz: float = 1000.0
     controller_divisor: int = 4
+    blocks: tuple[BlockEntry, ...] = ()  # blocks added to the target's diagram (a rig's)
 
     def __post_init__(self) -> None:
         if self.reference not in REFERENCE_KINDS:
@@ -126,4 +129,4 @@ def scenario_for(rig: Rig, **choices: Any) -> Scenario:
     """The target's scenario for `rig` (fingers, coupling, rates; other choices by keyword)."""
     return Scenario(fingers=",".join(rig.fingers), coupling=rig.coupling,
                     base_rate_hz=float(rig.base_hz), controller_divisor=rig.controller_divisor,
-                    **choices)
+                    blocks=rig.blocks, **choices)

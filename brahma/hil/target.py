@@ -45,7 +45,9 @@ from brahma.blocks.servo import ServoBlock
 from brahma.blocks.servo_node import ServoNode
 from brahma.blocks.sim_boards import SimBoardSet
 from brahma.control.design import GainDesign, design_gain
+from brahma.errors import ConfigError
 from brahma.hil.logpump import LogPump
+from brahma.hil.rig_blocks import BlockEntry
 from brahma.hil.scenario import Scenario
 from brahma.hil.target_params import ParamSchedule, ParamsFile, default_values
 from brahma.logs import RunLogWriter
@@ -257,6 +259,8 @@ class Target:
         for name in (*PLANT_TAPS, *CONTROLLER_TAPS):
             block, port = TAP_PORTS[name]
             b.export_tap(b.block(block).output(port), name)
+        for i, entry in enumerate(sc.blocks):
+            self._add_block(i, entry)
         self.diagram = b.build(tap_capacity=opt.tap_capacity)
         self._tap_info = {**self.diagram.tap_info, **self._tap_info}
         self.controller_task = self.diagram.task("controller")
@@ -284,6 +288,19 @@ class Target:
         """The run log's writer while `run` is running (None before, or without a log): for
         event records on its /timing channel from other threads."""
         return None if self._pump is None else self._pump.writer
+
+    def _add_block(self, i: int, entry: BlockEntry) -> None:
+        """A rig's extra block: in the task of the block it reads, every output tapped."""
+        b = self.builder
+        source, port = entry.input.split(".")
+        try:
+            src = b.block(source).output(port)
+            block = b.add(entry.make(src.spec, src.block.divisor), b.task_of(source))
+            b.connect(src, block.input(block.inputs[0].name))
+        except ConfigError as e:
+            raise ConfigError(f"blocks[{i}] ({entry.kind} {entry.name!r}): {e}") from None
+        for out in block.outputs:
+            b.export_tap(block.output(out.name), f"{block.name}.{out.name}")
 
     @property
     def plant_state(self) -> PlantNodeState:

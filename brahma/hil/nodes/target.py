@@ -253,7 +253,7 @@ class RigTarget:
                                        f"on {topic!r}")
         params, rc = self.target.params, self.rc
         assert rc is not None
-        waiting = set(params.names())  # sent again every 0.3 s until acked (a lossy link)
+        waiting = set(rc.relayed)  # sent again every 0.3 s until acked (a lossy link)
         while waiting and left() > 0:
             sent = {self.link.publish(PARAMS_TOPIC, ParamWrite(n, params.get(n)),
                                       tick=0).seq: n for n in sorted(waiting)}
