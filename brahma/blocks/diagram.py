@@ -63,6 +63,8 @@ class DiagramTask:
         self.last_tick = -divisor
         self.missed = 0  # activations the executive skipped (the "skip" overrun policy)
         self._holders = [b.block for b in bound if hasattr(b.block, "hold")]
+        # per block, what its step needs, bound once (the loop runs every tick)
+        self._plan = [(b.block.step, b.ctx, b.state, b.reads, b.writes, b.taps) for b in bound]
 
     @property
     def hold(self) -> bool:
@@ -81,15 +83,16 @@ class DiagramTask:
     def step(self, tick: int, t: float) -> None:
         self.missed += (tick - self.last_tick) // self.divisor - 1
         snap = self._params.snapshot()
-        for b in self._bound:
-            ctx = b.ctx
+        for step, ctx, state, reads, writes, taps in self._plan:
             ctx.tick, ctx.t, ctx.params = tick, t, snap
-            for box, i in b.reads:
-                ctx.u[i][...] = box.read_at(tick).value
-            b.block.step(ctx, b.state)
-            for box, i, offset in b.writes:
-                box.write(ctx.y[i], tick + offset)
-            for tap, i in b.taps:
+            if reads:
+                for box, i in reads:
+                    ctx.u[i][...] = box.read_at(tick).value
+            step(ctx, state)
+            if writes:
+                for box, i, offset in writes:
+                    box.write(ctx.y[i], tick + offset)
+            for tap, i in taps:
                 tap.write(tick, t, ctx.y[i])
         self.last_tick = tick
 
