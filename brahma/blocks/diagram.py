@@ -103,7 +103,7 @@ class Diagram:
     def __init__(self, base_rate_hz: float, tasks: list[DiagramTask], params: ParamServer,
                  taps: TapSet, tap_info: dict[str, dict[str, str]],
                  states: dict[str, Any], mailboxes: dict[str, Mailbox],
-                 outputs: dict[str, np.ndarray]) -> None:
+                 outputs: dict[str, np.ndarray], tapped: dict[str, str]) -> None:
         self.base_rate_hz = base_rate_hz
         self.tasks = tasks
         self.params = params
@@ -112,6 +112,7 @@ class Diagram:
         self._states = states
         self.mailboxes = mailboxes
         self._outputs = outputs
+        self._tapped = tapped  # tap name -> "block.port"
 
     def task(self, name: str) -> DiagramTask:
         for t in self.tasks:
@@ -126,6 +127,10 @@ class Diagram:
     def value(self, port: PortRef) -> np.ndarray:
         """The buffer of an output port (its last value)."""
         return self._outputs[str(port)]
+
+    def tapped(self, tap: str) -> np.ndarray:
+        """The buffer of the output exported as tap `tap` (its last value)."""
+        return self._outputs[self._tapped[tap]]
 
     def edge_lag(self, dst: PortRef) -> LagSummary | None:
         """Reader tick minus stamped tick of the cross-task edge into `dst` (None: no reads)."""
@@ -273,7 +278,7 @@ class DiagramBuilder:
                      for b in self._order(members)]
             tasks.append(DiagramTask(name, members[0].divisor, bound, params))
         return Diagram(self.base_rate_hz, tasks, params, taps, tap_info, states, mailboxes,
-                       outputs)
+                       outputs, {e.name: str(e.port) for e in self._taps})
 
     def _params(self, initial: dict[str, Any]) -> ParamServer:
         params = self.params

@@ -37,10 +37,10 @@ import numpy as np
 from brahma import __version__
 from brahma.blocks.block import Block
 from brahma.blocks.boards import BoardSet, CounterRead, DacPins, DacWrite, EncoderShafts
+from brahma.blocks.controller import CONTROLLER_TAPS, add_controller
 from brahma.blocks.diagram import DiagramBuilder
 from brahma.blocks.plant import PlantBlock
 from brahma.blocks.plant_node import PlantNode, PlantNodeState
-from brahma.blocks.reference import ReferenceBlock
 from brahma.blocks.servo import ServoBlock
 from brahma.blocks.servo_node import ServoNode
 from brahma.blocks.sim_boards import SimBoardSet
@@ -69,14 +69,7 @@ from brahma.rt import (
 from brahma.rt.rtsetup import ThreadRestore, apply_thread, restore_thread
 
 PLANT_TAPS = ("joint_angle", "motor_angle", "voltage", "motor_torque")
-CONTROLLER_TAPS = ("reference", "measured_angle", "error", "command", "dac_code", "counts")
-# tap -> (block, output port) of the target's diagram
-TAP_PORTS = {
-    "joint_angle": ("plant", "joint_angle"), "motor_angle": ("plant", "motor_angle"),
-    "voltage": ("plant", "voltage"), "motor_torque": ("plant", "motor_torque"),
-    "reference": ("reference", "theta_ref"), "measured_angle": ("controller", "measured_angle"),
-    "error": ("controller", "error"), "command": ("controller", "command"),
-    "dac_code": ("controller", "dac_codes"), "counts": ("counters", "counts")}
+__all__ = ["CONTROLLER_TAPS", "PLANT_TAPS", "Target", "TargetOptions", "TargetResult"]
 
 
 @dataclass(frozen=True)
@@ -243,22 +236,18 @@ class Target:
         ctrl = controller(self) if controller is not None else \
             ServoBlock(self.servo, j, D, initial["K"], enable=initial["output.enable"],
                        name="controller")
-        self.controller = b.add(ctrl, "controller")
-        ref = b.add(ReferenceBlock(j, D, initial), "controller")
-        pins = b.add(DacPins(self.boards, j), "plant")
-        plant = self.plant_block = b.add(PlantBlock(self.plant, j), "plant")
-        shafts = b.add(EncoderShafts(self.boards, j), "plant")
-        b.connect(counters.output("counts"), ctrl.input("counts"))
-        b.connect(ref.output("theta_ref"), ctrl.input("theta_ref"))
+        self.controller = add_controller(b, counters.output("counts"), ctrl, j, D, initial)
         if not getattr(ctrl, "writes_outputs", False):
             dac = b.add(DacWrite(self.boards, j, D), "controller")
             b.connect(ctrl.output("dac_codes"), dac.input("codes"))
+        pins = b.add(DacPins(self.boards, j), "plant")
+        plant = self.plant_block = b.add(PlantBlock(self.plant, j), "plant")
+        shafts = b.add(EncoderShafts(self.boards, j), "plant")
         b.connect(pins.output("volts"), plant.input("volts"))
         b.connect(plant.output("shaft_angle"), shafts.input("motor_angle"))
         b.connect(shafts.output("sample_tick"), counters.input("sample_tick"))
-        for name in (*PLANT_TAPS, *CONTROLLER_TAPS):
-            block, port = TAP_PORTS[name]
-            b.export_tap(b.block(block).output(port), name)
+        for name in PLANT_TAPS:
+            b.export_tap(plant.output(name), name)
         for i, entry in enumerate(sc.blocks):
             self._add_block(i, entry)
         self.diagram = b.build(tap_capacity=opt.tap_capacity)
@@ -309,8 +298,7 @@ class Target:
 
     def signal(self, tap: str) -> np.ndarray:
         """The last value of one of the diagram's tapped signals (PLANT_TAPS, CONTROLLER_TAPS)."""
-        block, port = TAP_PORTS[tap]
-        return self.diagram.value(self.builder.block(block).output(port))
+        return self.diagram.tapped(tap)
 
     def add_tap(self, name: str, shape: tuple[int, ...], unit: str, doc: str) -> Tap:
         """Another part's tap (before `run`): logged and described like the target's own."""

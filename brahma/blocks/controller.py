@@ -1,0 +1,38 @@
+"""The controller part of a loop, as the target and a controller node both build it: the
+reference generator and the servo (or a block with the servo's ports, e.g. the rig's remote
+controller), reading the counts from any output port (python-control's
+`create_statefbk_iosystem`: a servo built straight from a design).
+
+    ctrl = add_controller(builder, counts_port, servo_block, joint_names, divisor, initial)
+
+Taps, by the names the logs, External Mode and the dashboard use (CONTROLLER_TAPS):
+reference, measured_angle, error, command, dac_code, counts.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from brahma.blocks.block import Block, PortRef
+from brahma.blocks.diagram import DiagramBuilder
+from brahma.blocks.reference import ReferenceBlock
+
+CONTROLLER_TAPS = ("reference", "measured_angle", "error", "command", "dac_code", "counts")
+
+
+def add_controller(b: DiagramBuilder, counts: PortRef, controller: Block,
+                   joint_names: tuple[str, ...], divisor: int, initial: Mapping[str, Any], *,
+                   task: str = "controller") -> Block:
+    """Add `controller` (named "controller") and a reference block to `task`, wire the counts
+    and theta_ref into it and tap the CONTROLLER_TAPS; returns the controller block."""
+    b.add(controller, task)
+    ref = b.add(ReferenceBlock(joint_names, divisor, initial), task)
+    b.connect(counts, controller.input("counts"))
+    b.connect(ref.output("theta_ref"), controller.input("theta_ref"))
+    for name, port in zip(CONTROLLER_TAPS, (ref.output("theta_ref"),
+                                            *(controller.output(p) for p in (
+                                                "measured_angle", "error", "command",
+                                                "dac_codes")), counts), strict=True):
+        b.export_tap(port, name)
+    return controller
