@@ -15,8 +15,11 @@ from collections.abc import Mapping
 from typing import Any
 
 from brahma.blocks.block import Block, PortRef
-from brahma.blocks.diagram import DiagramBuilder
+from brahma.blocks.diagram import Diagram, DiagramBuilder
+from brahma.blocks.inlet import Inlet
 from brahma.blocks.reference import ReferenceBlock
+from brahma.blocks.servo import ServoBlock
+from brahma.blocks.servo_node import ServoNode
 
 CONTROLLER_TAPS = ("reference", "measured_angle", "error", "command", "dac_code", "counts")
 
@@ -36,3 +39,19 @@ def add_controller(b: DiagramBuilder, counts: PortRef, controller: Block,
                                                 "dac_codes")), counts), strict=True):
         b.export_tap(port, name)
     return controller
+
+
+def controller_diagram(servo: ServoNode, joint_names: tuple[str, ...], divisor: int,
+                       base_rate_hz: float, initial: Mapping[str, Any], *,
+                       tap_capacity: int = 8192) -> tuple[Diagram, Inlet, ServoBlock]:
+    """The controller on its own (a controller node): the counts come in through an `Inlet`
+    (`put` each frame's counts, then step the "controller" task at the frame's tick); the
+    codes are the controller's dac_codes output."""
+    b = DiagramBuilder(base_rate_hz)
+    inlet = b.add(Inlet("counts", joint_names, "counter reading", divisor, dtype="int64",
+                        doc="quadrature counter readings the controller received"),
+                  "controller")
+    ctrl = ServoBlock(servo, joint_names, divisor, initial["K"],
+                      enable=initial["output.enable"], name="controller")
+    add_controller(b, inlet.output("y"), ctrl, joint_names, divisor, initial)
+    return b.build(tap_capacity=tap_capacity), inlet, ctrl
