@@ -113,6 +113,7 @@ class Diagram:
         self.mailboxes = mailboxes
         self._outputs = outputs
         self._tapped = tapped  # tap name -> "block.port"
+        self._divisors = {b.name: t.divisor for t in tasks for b in t.blocks}
 
     def task(self, name: str) -> DiagramTask:
         for t in self.tasks:
@@ -131,6 +132,11 @@ class Diagram:
     def tapped(self, tap: str) -> np.ndarray:
         """The buffer of the output exported as tap `tap` (its last value)."""
         return self._outputs[self._tapped[tap]]
+
+    def tap_rates(self) -> dict[str, float]:
+        """Sample rate (Hz) of each exported tap: the base rate over its block's divisor."""
+        return {name: self.base_rate_hz / self._divisors[port.split(".", 1)[0]]
+                for name, port in self._tapped.items()}
 
     def edge_lag(self, dst: PortRef) -> LagSummary | None:
         """Reader tick minus stamped tick of the cross-task edge into `dst` (None: no reads)."""

@@ -176,3 +176,15 @@ def test_port_declarations_are_checked():
     with pytest.raises(ConfigError, match=r"without '\.'"):
         Block("a.b")
     assert np.array_equal(blk.inputs[0].zeros(), [0.0])
+
+
+def test_tap_rates_follow_the_tapped_blocks_rates():
+    b = DiagramBuilder(1000.0)
+    c = b.add(Counter("c", 1, at_end=True), "fast")
+    g = b.add(Gain("g", divisor=4), "slow")
+    b.connect(c.output("n"), g.input("u"))
+    b.export_tap(c.output("n"), "n")
+    b.export_tap(g.output("y"), "y")
+    d = b.build()
+    assert d.tap_rates() == {"n": 1000.0, "y": 250.0}
+    assert d.tapped("y") is d.value(g.output("y"))
