@@ -8,19 +8,24 @@ docs/rig.md).
     outcome.exit_codes                   # per process: exit code (negative: killed by signal)
 
 Processes (one per rig node, named as the node; a device node serving several joints is one
-process serving all their channels, like a multi-axis drive):
-    target      python -m brahma.hil.nodes.target     listens on its endpoint; External Mode on it
-    controller  brahma controller                   connects to the target
-    device      brahma device --channel K ...       connects to the target (one --channel per
-                                                    joint it serves: the joint's DAC channel)
-    host        brahma dashboard                    HTTP on the host node's endpoint port
-                                                    (not started when headless)
-(the `brahma X` ones run as `python -m brahma.host.node_command X`: only that command's module
-is imported). `Launcher(plan, connect=ExternalModeClient.connect)` gives `connect_client`, the
-launcher's client of the target (the factory comes from the host layer, above this one).
-Endpoints "tcp/127.0.0.1:auto" get a free port at launch (`resolve_endpoints`). Node ids:
-target 1, controller 2, device node 16 + its lowest channel (`node_ids`; distinct, since a
-channel belongs to one node).
+process serving all their channels, like a multi-axis drive). Each node runs from its typed
+plan (`brahma.hil.plan`), which the launcher writes to `<run_dir>/<name>.plan.json` (mode
+0600) and passes as its only argument:
+    target      python -m brahma.hil.nodes.target --plan F      TargetPlan; listens on its
+                                                                endpoint; External Mode on it
+    controller  python -m brahma.hil.nodes.controller --plan F  ControllerPlan; connects to the
+                                                                target
+    device      python -m brahma.hil.nodes.device --plan F      DevicePlan: one ChannelPlan per
+                                                                joint it serves (its DAC channel)
+    host        brahma dashboard                                HTTP on the host node's endpoint
+                                                                port (not started when headless)
+(the dashboard runs as `python -m brahma.host.node_command dashboard ...`, only that command's
+module imported, with the token in its environment, not on its command line).
+`Launcher(plan, connect=ExternalModeClient.connect)` gives `connect_client`, the launcher's
+client of the target (the factory comes from the host layer, above this one). Endpoints
+"tcp/127.0.0.1:auto" get a free port at launch (`resolve_endpoints`). Node ids: target 1,
+controller 2, device node 16 + its lowest channel (`node_ids`; distinct, since a channel
+belongs to one node).
 
 Start: every process but the host at once; READY is a JSON line {"ready": true, ...} on the
 process's stdout (the target's comes once the controller node and every device answered, so
@@ -41,24 +46,27 @@ import json
 import os
 import signal
 import socket
-import subprocess
 import sys
-import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
-from brahma.errors import BrahmaError, ConfigError
-from brahma.hil.rig import (
-    TARGET_ID,
-    Rig,
-    device_nodes,
-    node_ids,
-    target_name,
-)
+from brahma.errors import ConfigError
+from brahma.hil.defaults import TARGET_ID, TOKEN_ENV
+from brahma.hil.plan import ChannelPlan, ControllerPlan, DevicePlan, LaunchOptions, Plan, TargetPlan
+from brahma.hil.rig import Rig, device_nodes, node_ids, target_name
+from brahma.hil.spawn import ChildProcess, LaunchError, describe_exit
 
+__all__ = ["ClientFactory", "LaunchError", "LaunchOptions", "Launcher", "NodeProcess", "Outcome",
+           "ProcessSpec", "RigPlan", "describe_exit", "kill_process", "plan_rig",
+           "resolve_endpoints"]
+
+# each planned role's process: `python -m MODULE --plan FILE`
+NODE_MODULES = {"target": "brahma.hil.nodes.target",
+                "controller": "brahma.hil.nodes.controller",
+                "device": "brahma.hil.nodes.device"}
 # runs one `brahma` command with only its module imported (a process, not an import: the
 # host layer is above this one)
 NODE_COMMAND = "brahma.host.node_command"
@@ -66,39 +74,11 @@ NODE_COMMAND = "brahma.host.node_command"
 ClientFactory = Callable[..., Any]
 
 
-class LaunchError(BrahmaError):
-    """A node did not come up, or the rig could not be started."""
-
-
-@dataclass(frozen=True)
-class LaunchOptions:
-    """What the processes are asked to do (`brahma run`'s options)."""
-
-    token: str
-    duration_s: float | None = 10.0
-    headless: bool = True
-    degrade: bool = False
-    realtime: bool = True  # False: as fast as possible (rigs without device nodes only)
-    rt: bool = True  # real-time settings (SCHED_FIFO, mlockall) for every node
-    sync_wait_s: float = 0.0
-    status_every_s: float = 2.0
-    ready_timeout_s: float = 60.0
-    grace_s: float = 5.0
-    device_mode: str = "free"
-    stale_after: int = 50  # on-time target ticks without a device sample: stale stream
-    max_lag_ms: float = 100.0  # the target's lag guard (watchdog.LagGuard; 0: none)
-    device_idle_timeout_s: float = 5.0  # after the start-up allowance (ready_timeout_s)
-    params: Path | None = None
-    hand: Path | None = None
-    trace: bool = False
-    inject: str | None = None  # link faults (brahma.wire.faults spec) for target and controller
-    extra: dict[str, tuple[str, ...]] = field(default_factory=dict)  # name -> extra args
-
-
 @dataclass(frozen=True)
 class ProcessSpec:
     """One process of the rig: its name (files, messages), rig node, role, node id, the
-    endpoint it listens on and the command line."""
+    endpoint it listens on, its command line, and the plan it runs (written to `plan_path` at
+    the start; the dashboard has none) with `env` added to its environment."""
 
     name: str
     node: str
@@ -106,8 +86,22 @@ class ProcessSpec:
     node_id: int | None
     endpoint: str
     argv: tuple[str, ...]
-    channels: tuple[int, ...] = ()  # a device node's: the DAC channels it serves
-    joints: tuple[str, ...] = ()  # ...and their joints, in the same order
+    plan: Plan | None = None
+    plan_path: Path | None = None
+    env: Mapping[str, str] = field(default_factory=dict)
+
+    @property
+    def channels(self) -> tuple[int, ...]:
+        """A device node's DAC channels, in the order of its plan."""
+        return tuple(c.channel for c in self._channel_plans())
+
+    @property
+    def joints(self) -> tuple[str, ...]:
+        """...and their joints, in the same order."""
+        return tuple(f"{c.finger}_{c.joint}" for c in self._channel_plans())
+
+    def _channel_plans(self) -> tuple[ChannelPlan, ...]:
+        return self.plan.channels if isinstance(self.plan, DevicePlan) else ()
 
 
 @dataclass(frozen=True)
@@ -130,10 +124,14 @@ class RigPlan:
 
     @property
     def dashboard_url(self) -> str | None:
+        """The dashboard's address with the token (to print; not for files)."""
+        url = self.dashboard_address
+        return None if url is None else f"{url}?token={self.options.token}"
+
+    @property
+    def dashboard_address(self) -> str | None:
         host = [p for p in self.processes if p.role == "host"]
-        if not host:
-            return None
-        return f"http://127.0.0.1:{port_of(host[0].endpoint)}/?token={self.options.token}"
+        return f"http://127.0.0.1:{port_of(host[0].endpoint)}/" if host else None
 
 
 # ----------------------------------------------------------------------------- wiring
@@ -186,212 +184,77 @@ def resolve_endpoints(rig: Rig, extra: int = 0) -> tuple[dict[str, str], list[st
     return out, [fresh(host) for _ in range(extra)]
 
 
+def _planned(name: str, role: str, node_id: int, endpoint: str, plan: Plan,
+             run_dir: Path) -> ProcessSpec:
+    path = run_dir / f"{name}.plan.json"
+    argv = (sys.executable, "-m", NODE_MODULES[role], "--plan", str(path))
+    return ProcessSpec(name, name, role, node_id, endpoint, argv, plan, path)
+
+
 def plan_rig(rig: Rig, run_dir: Path, options: LaunchOptions) -> RigPlan:
-    """The processes of `rig` with their command lines (module docstring)."""
-    if not options.realtime and rig.physical_joints() and options.device_mode != "lockstep":
+    """The processes of `rig` with their plans (module docstring)."""
+    o = options
+    if not o.realtime and rig.physical_joints() and o.device_mode != "lockstep":
         raise ConfigError(f"rig {rig.name}: as fast as possible needs the device nodes in "
                           "lockstep (device_mode 'lockstep'); a free device runs on its own "
                           "clock")
+    run_dir = Path(run_dir)
     endpoints, _ = resolve_endpoints(rig)
     ids = node_ids(rig)
     rig_arg = str(rig.path) if rig.path is not None else rig.name
-    py = (sys.executable, "-m")
     tname = target_name(rig)
     target_ep = endpoints[tname]
-    o = options
-    procs: list[ProcessSpec] = []
-    targs = [*py, "brahma.hil.nodes.target", "--rig", rig_arg, f"--token={o.token}",
-             "--listen", target_ep, "--log", str(run_dir / "target.mcap"),
-             "--status-every", f"{o.status_every_s:g}", "--ready-timeout-s",
-             f"{o.ready_timeout_s:g}", "--sync-wait-s", f"{o.sync_wait_s:g}",
-             "--device-mode", o.device_mode, "--stale-after", str(o.stale_after),
-             "--max-lag-ms", f"{o.max_lag_ms:g}",
-             "--wait-start"]
-    targs += ["--duration", f"{o.duration_s:g}"] if o.duration_s else []
-    targs += ["--degrade"] if o.degrade else []
-    targs += [] if o.rt else ["--no-rt"]
-    targs += [] if o.realtime else ["--afap"]
-    targs += ["--trace", str(run_dir / "trace.json")] if o.trace else []
-    targs += ["--params", str(o.params)] if o.params else []
-    targs += ["--hand", str(o.hand)] if o.hand else []
-    targs += ["--inject", o.inject] if o.inject else []
-    procs.append(ProcessSpec(tname, tname, "target", TARGET_ID, target_ep,
-                             (*targs, *o.extra.get(tname, ()))))
-    cli = (*py, NODE_COMMAND)
+    target = TargetPlan(
+        rig=rig_arg, listen=target_ep, token=o.token, duration_s=o.duration_s or None,
+        log=run_dir / "target.mcap", trace=run_dir / "trace.json" if o.trace else None,
+        degrade=o.degrade, realtime=o.realtime, rt=o.rt, sync_wait_s=o.sync_wait_s,
+        max_lag_s=o.max_lag_s, device_mode=o.device_mode, stale_after=o.stale_after,
+        status_every_s=o.status_every_s, ready_timeout_s=o.ready_timeout_s, params=o.params,
+        hand=o.hand, inject=o.inject, wait_start=True)
+    procs = [_planned(tname, "target", TARGET_ID, target_ep, target, run_dir)]
     if rig.controller != tname:
         c = rig.controller
-        cargs = [*cli, "controller", "--rig", rig_arg, "--node-id", str(ids[c]),
-                 "--target-node", str(TARGET_ID), "--listen", endpoints[c], "--connect",
-                 target_ep, "--log", str(run_dir / "controller.mcap")]
-        cargs += ["--hand", str(o.hand)] if o.hand else []
-        cargs += [] if o.rt else ["--no-rt"]
-        cargs += ["--inject", o.inject, "--node-name", c] if o.inject else []
-        procs.append(ProcessSpec(c, c, "controller", ids[c], endpoints[c],
-                                 (*cargs, *o.extra.get(c, ()))))
+        procs.append(_planned(c, "controller", ids[c], endpoints[c], ControllerPlan(
+            rig=rig_arg, listen=(endpoints[c],), connect=(target_ep,), node_id=ids[c],
+            target_node=TARGET_ID, log=run_dir / "controller.mcap", hand=o.hand,
+            ready_timeout_s=o.ready_timeout_s, inject=o.inject, node_name=c, rt=o.rt),
+            run_dir))
     for node, served in device_nodes(rig).items():
-        ep = endpoints[node]
-        dargs = [*cli, "device", "--node-id", str(ids[node]), "--rig", rig.name, "--listen",
-                 ep, "--connect", target_ep, "--mode", o.device_mode,
-                 "--period-s", f"{1.0 / rig.base_hz:g}",
-                 "--idle-timeout-s", f"{o.device_idle_timeout_s + o.ready_timeout_s:g}"]
-        for joint, channel in served.items():  # one motor per channel; seed = its channel
-            finger, _, theta = joint.partition("_")
-            dargs += ["--channel", str(channel), "--finger", finger, "--joint", theta,
-                      "--seed", str(channel),
-                      "--substep-s", f"{device_substep_s(joint, o.hand):g}"]
-        dargs += ["--params", str(o.hand)] if o.hand else []
-        dargs += [] if o.rt else ["--no-rt"]
-        procs.append(ProcessSpec(node, node, "device", ids[node], ep,
-                                 (*dargs, *o.extra.get(node, ())), tuple(served.values()),
-                                 tuple(served)))
+        channels = tuple(  # one motor per channel; seed = its channel
+            ChannelPlan(channel, seed=channel, finger=joint.partition("_")[0],
+                        joint=joint.partition("_")[2], substep_s=device_substep_s(joint, o.hand))
+            for joint, channel in served.items())
+        procs.append(_planned(node, "device", ids[node], endpoints[node], DevicePlan(
+            node_id=ids[node], rig=rig.name, listen=(endpoints[node],), connect=(target_ep,),
+            channels=channels, mode=o.device_mode, period_s=1.0 / rig.base_hz,
+            idle_timeout_s=o.device_idle_timeout_s + o.ready_timeout_s, hand=o.hand, rt=o.rt),
+            run_dir))
     if not o.headless:
         for host in rig.nodes_of("host"):
-            hargs = [*cli, "dashboard", "--connect", target_ep, "--rig", rig.name,
-                     f"--token={o.token}", "--port", str(port_of(endpoints[host.name]))]
-            procs.append(ProcessSpec(host.name, host.name, "host", None,
-                                     endpoints[host.name], (*hargs,
-                                                            *o.extra.get(host.name, ()))))
-    return RigPlan(rig, Path(run_dir), options, endpoints, tuple(procs))
+            argv = (sys.executable, "-m", NODE_COMMAND, "dashboard", "--connect", target_ep,
+                    "--rig", rig.name, "--port", str(port_of(endpoints[host.name])))
+            procs.append(ProcessSpec(host.name, host.name, "host", None, endpoints[host.name],
+                                     argv, env={TOKEN_ENV: o.token}))
+    return RigPlan(rig, run_dir, options, endpoints, tuple(procs))
 
 
 # ----------------------------------------------------------------------------- processes
 
-def describe_exit(code: int | None) -> str:
-    if code is None:
-        return "running"
-    if code < 0:
-        try:
-            return f"killed by {signal.Signals(-code).name}"
-        except ValueError:
-            return f"killed by signal {-code}"
-    return f"exit code {code}"
+class NodeProcess(ChildProcess):
+    """One process of a `RigPlan` (`spawn.ChildProcess`): stdout teed to `<name>.out` (its
+    JSON lines collected), stderr in `<name>.err`, in its own session, the spec's environment
+    added to `env` (default: this process's); stopped by SIGINT (the dashboard: SIGTERM),
+    then SIGTERM, then SIGKILL."""
 
-
-class NodeProcess:
-    """One child process: stdout teed to `<name>.out` (its JSON lines collected), stderr in
-    `<name>.err`, in its own session."""
-
-    def __init__(self, spec: ProcessSpec, run_dir: Path, env: dict[str, str] | None = None,
+    def __init__(self, spec: ProcessSpec, run_dir: Path, env: Mapping[str, str] | None = None,
                  stdin: bool = False) -> None:
         self.spec = spec
-        self.out_path = run_dir / f"{spec.name}.out"
-        self.err_path = run_dir / f"{spec.name}.err"
-        self._err = self.err_path.open("w")
-        self.proc = subprocess.Popen(spec.argv,
-                                     stdin=subprocess.PIPE if stdin else subprocess.DEVNULL,
-                                     stdout=subprocess.PIPE, stderr=self._err, text=True,
-                                     start_new_session=True, env=env)
-        self.pid = self.proc.pid
-        self.sent_signals: list[int] = []  # what the launcher sent it, in order
-        self.messages: list[dict[str, Any]] = []  # JSON objects printed on stdout
-        self._ready = threading.Event()
-        self._reader = threading.Thread(target=self._read, name=f"read:{spec.name}",
-                                        daemon=True)
-        self._reader.start()
-
-    def _read(self) -> None:
-        with self.out_path.open("w") as out:
-            for line in self.proc.stdout:
-                out.write(line)
-                out.flush()
-                try:
-                    obj = json.loads(line)
-                except json.JSONDecodeError:
-                    continue
-                if isinstance(obj, dict):
-                    self.messages.append(obj)
-                    if "ready" in obj:
-                        self._ready.set()
-        self._ready.set()
-
-    @property
-    def ready_message(self) -> dict[str, Any] | None:
-        return next((m for m in self.messages if "ready" in m), None)
-
-    @property
-    def last_message(self) -> dict[str, Any] | None:
-        """The last JSON object it printed (a node's summary at its end)."""
-        return self.messages[-1] if self.messages else None
-
-    def wait_ready(self, deadline: float) -> dict[str, Any]:
-        """Its READY message; LaunchError (name, status, stderr tail) if it fails or is late."""
-        while not self._ready.wait(0.05):
-            if time.monotonic() > deadline:
-                raise LaunchError(self.failure("did not report READY in time"))
-        msg = self.ready_message
-        if msg is None or msg.get("ready") is not True:
-            if msg is None:
-                self.proc.wait(5.0)
-            why = (msg or {}).get("error") or "exited before READY"
-            raise LaunchError(self.failure(why))
-        return msg
-
-    def failure(self, why: str) -> str:
-        return (f"node {self.spec.name!r} ({self.spec.role}, pid {self.pid}) {why}; "
-                f"{describe_exit(self.proc.poll())}; stderr tail:\n{self.stderr_tail()}")
-
-    def stderr_tail(self, lines: int = 15) -> str:
-        self._err.flush()
-        try:
-            text = self.err_path.read_text(errors="replace")
-        except OSError:
-            return ""
-        return "\n".join(text.splitlines()[-lines:])
-
-    @property
-    def returncode(self) -> int | None:
-        return self.proc.poll()
-
-    def signal(self, sig: int) -> None:
-        if self.proc.poll() is None:
-            try:
-                os.kill(self.pid, sig)
-                self.sent_signals.append(sig)
-            except ProcessLookupError:
-                pass
-
-    def send_line(self, text: str) -> None:
-        """A line on its standard input (the target's start gate)."""
-        if self.proc.stdin is None:
-            raise LaunchError(f"node {self.spec.name!r} has no input pipe")
-        try:
-            self.proc.stdin.write(text + "\n")
-            self.proc.stdin.flush()
-        except (BrokenPipeError, OSError) as e:
-            raise LaunchError(self.failure(f"did not take its start line ({e})")) from None
-
-    @property
-    def ended_cleanly(self) -> bool:
-        """Exit code 0, or ended by a signal the launcher sent it (the dashboard's way)."""
-        code = self.proc.poll()
-        return code == 0 or (code is not None and code < 0 and -code in self.sent_signals)
-
-    def wait(self, timeout_s: float) -> int | None:
-        try:
-            return self.proc.wait(timeout_s)
-        except subprocess.TimeoutExpired:
-            return None
-
-    def stop(self, grace_s: float) -> int:
-        """SIGINT (the dashboard: SIGTERM), then SIGTERM, then SIGKILL, `grace_s` apart; the
-        exit code."""
-        if self.proc.stdin is not None:
-            try:
-                self.proc.stdin.close()  # EOF: a target still waiting for its start gives up
-            except OSError:
-                pass
-        first = (signal.SIGTERM,) if self.spec.role == "host" else (signal.SIGINT,
-                                                                     signal.SIGTERM)
-        for sig in (*first, signal.SIGKILL):
-            if self.proc.poll() is not None:
-                break
-            self.signal(sig)
-            if self.wait(grace_s) is not None:
-                break
-        code = self.proc.wait()
-        self._reader.join(5.0)
-        self._err.close()
-        return code
+        first = (signal.SIGTERM,) if spec.role == "host" else (signal.SIGINT, signal.SIGTERM)
+        super().__init__(spec.argv, spec.name, role=spec.role,
+                         out_path=run_dir / f"{spec.name}.out",
+                         err_path=run_dir / f"{spec.name}.err",
+                         env={**(os.environ if env is None else env), **spec.env},
+                         stdin=stdin, own_session=True, stop_signals=first)
 
 
 @dataclass
@@ -434,6 +297,9 @@ class Launcher:
         plan = self.plan
         plan.run_dir.mkdir(parents=True, exist_ok=True)
         (plan.run_dir / "plan.json").write_text(json.dumps(self.describe(), indent=2))
+        for spec in plan.processes:
+            if spec.plan is not None:
+                spec.plan.write(spec.plan_path)
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         try:
             deadline = time.monotonic() + plan.options.ready_timeout_s
@@ -472,12 +338,15 @@ class Launcher:
         return error
 
     def describe(self) -> dict[str, Any]:
+        """plan.json: the processes, their endpoints, command lines and plan files (no
+        secret: the token is in the target's plan file, readable by its owner only)."""
         p = self.plan
         return {"rig": p.rig.name, "endpoints": p.endpoints,
                 "processes": [{"name": s.name, "node": s.node, "role": s.role,
                                "node_id": s.node_id, "endpoint": s.endpoint,
                                "channels": list(s.channels), "joints": list(s.joints),
-                               "argv": list(s.argv)}
+                               "argv": list(s.argv),
+                               "plan": None if s.plan_path is None else str(s.plan_path)}
                               for s in p.processes]}
 
     def connect_client(self, timeout_s: float = 10.0) -> Any:
@@ -578,7 +447,3 @@ def kill_process(node: NodeProcess, sig: int = signal.SIGKILL) -> None:
     """Send `sig` to one node's process (for fault tests: `kill -9` of a real node)."""
     node.signal(sig)
 
-
-def summarize_codes(outcome: Outcome, specs: Sequence[ProcessSpec]) -> list[str]:
-    return [f"{s.name:<20} {s.role:<10} {describe_exit(outcome.exit_codes.get(s.name))}"
-            for s in specs]

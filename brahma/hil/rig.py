@@ -14,6 +14,7 @@ from typing import Any
 
 from brahma.errors import ConfigError
 from brahma.files import read_toml
+from brahma.hil.defaults import CONTROLLER_ID, DEVICE_ID_BASE, TARGET_ID, WATCHDOG_PERIODS
 from brahma.hil.rig_blocks import BlockEntry, parse_blocks
 from brahma.model.params import FINGERS, JOINTS
 from brahma.model.urdf import select_fingers
@@ -227,7 +228,7 @@ def parse_rig(data: dict, path: Path | None = None) -> Rig:
                           "(add an [[actuators]] entry or remove the node)")
     link = data.get("link", {})
     _keys(link, "link", set(), {"watchdog_periods", "loss_threshold"})
-    watchdog = _int(link.get("watchdog_periods", 2), "link.watchdog_periods")
+    watchdog = _int(link.get("watchdog_periods", WATCHDOG_PERIODS), "link.watchdog_periods")
     loss = link.get("loss_threshold", 0.2)
     if isinstance(loss, bool) or not isinstance(loss, (int, float)) or not 0 < loss <= 1:
         raise ConfigError(f"link.loss_threshold: expected a fraction in (0, 1], got {loss!r}")
@@ -257,7 +258,6 @@ def load_rig(name_or_path: str | Path) -> Rig:
 
 # ----------------------------------------------------------------------------- topology
 
-TARGET_ID, CONTROLLER_ID, DEVICE_ID_BASE = 1, 2, 16
 DAC_CHANNELS = 16  # one IP220: the device channels are the first board's
 
 

@@ -21,6 +21,7 @@ import numpy as np
 from brahma.blocks.reference import reference_of
 from brahma.control.references import reference_value
 from brahma.errors import ConfigError
+from brahma.hil.defaults import BASE_RATE_HZ, CONTROLLER_DIVISOR
 from brahma.hil.scenario_choices import INTEGRATORS, REFERENCE_KINDS
 
 __all__ = ["EQ_4_17_FINGERS", "EQ_4_17_STEPS", "REFERENCE_KINDS", "Scenario", "reference_of",
@@ -83,8 +84,8 @@ class Scenario:
     omega: float = 5.0
     integrator: str = "imex_midpoint"
     substeps: int | None = None
-    base_rate_hz: float = 1000.0
-    controller_divisor: int = 4
+    base_rate_hz: float = BASE_RATE_HZ
+    controller_divisor: int = CONTROLLER_DIVISOR
     blocks: tuple[BlockEntry, ...] = ()  # blocks added to the target's diagram (a rig's)
 
     def __post_init__(self) -> None:

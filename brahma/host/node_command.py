@@ -1,8 +1,8 @@
 """`python -m brahma.host.node_command COMMAND ARGS...`: one `brahma` subcommand with only its own
 module imported and its own parser built (the full CLI builds every command's parser, reading
 their constants from several module sources). The rig launcher (`brahma.hil.launcher`) starts
-the controller, device and dashboard nodes this way. Errors are printed as `brahma` prints
-them."""
+the dashboard this way (the other nodes run from their plans: `python -m brahma.hil.nodes.<role>
+--plan FILE`). Errors are printed as `brahma` prints them."""
 
 from __future__ import annotations
 

@@ -38,6 +38,7 @@ from brahma.control.eigenstructure import assign_eigenstructure
 from brahma.control.linear_model import LinearModel, make_linear_model, save_linear_model
 from brahma.control.references import half_wave_sine, pulse
 from brahma.control.servo import ServoController
+from brahma.hil.defaults import BASE_RATE_HZ, CONTROLLER_DIVISOR  # 250 Hz, Ts = 4 ms
 from brahma.hil.external.protocol import RunReport
 from brahma.hil.external.server import DEFAULT_PORT, ExternalModeServer, RunControlError
 from brahma.hil.external.timing import TimedTask
@@ -49,8 +50,6 @@ from brahma.wire.link import free_local_port
 from brahma.wire.schema import NodeState
 from helpers import helpers_env
 
-BASE_RATE_HZ = 1000.0
-CONTROL_DIVISOR = 4  # 250 Hz, Ts = 4 ms
 U_MAX = 10.0  # V
 DEFAULT_EIGS = (-8 + 8j, -8 - 8j, -20.0)
 
@@ -193,11 +192,11 @@ class DemoTarget:
         dt = 1.0 / BASE_RATE_HZ
         self.plant = MotorTask(self.model, motor, self.taps, dt)
         self.controller = ControllerTask(self.plant, self.params, self.model, self.taps,
-                                         CONTROL_DIVISOR * dt)
+                                         CONTROLLER_DIVISOR * dt)
         self.executive = Executive(ExecutiveConfig(base_rate_hz=BASE_RATE_HZ,
                                                    rt=rt or RtSettings.none()), self.params)
         self.timed = [TimedTask(self.plant, divisor=1, base_rate_hz=BASE_RATE_HZ),
-                      TimedTask(self.controller, divisor=CONTROL_DIVISOR,
+                      TimedTask(self.controller, divisor=CONTROLLER_DIVISOR,
                                 base_rate_hz=BASE_RATE_HZ)]
         for task in self.timed:
             self.executive.add_task(task, divisor=task.divisor)
@@ -286,12 +285,12 @@ class DemoTargetProcess(ReadyProcess):
     """
 
     def __init__(self, token: str, *args: str, port: int | None = None,
-                 ready_timeout_s: float = 30.0, idle_timeout_s: float = 300.0) -> None:
+                 idle_timeout_s: float = 300.0) -> None:
         self.endpoint = f"tcp/127.0.0.1:{port or free_local_port()}"
         self.token = token
         super().__init__([sys.executable, "-m", "helpers.demo_target", "--listen",
                           self.endpoint, f"--token={token}", "--idle-timeout-s",
-                          str(idle_timeout_s), *args], ready_timeout_s, env=helpers_env())
+                          str(idle_timeout_s), *args], env=helpers_env())
 
 
 def main(argv: Sequence[str] | None = None) -> int:

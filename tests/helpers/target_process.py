@@ -15,9 +15,8 @@ class TargetProcess(ReadyProcess):
             client = ExternalModeClient.connect(target.endpoint, token="s3cret")
     """
 
-    def __init__(self, token: str, *args: str, port: int | None = None,
-                 ready_timeout_s: float = 60.0) -> None:
+    def __init__(self, token: str, *args: str, port: int | None = None) -> None:
         self.endpoint = f"tcp/127.0.0.1:{port or free_local_port()}"
         self.token = token
         super().__init__([sys.executable, "-m", "brahma.host.cli", "target", "--ext",
-                          self.endpoint, f"--token={token}", *args], ready_timeout_s)
+                          self.endpoint, f"--token={token}", *args])

@@ -200,7 +200,7 @@ def test_bad_device_options_are_refused_without_a_traceback(args, words, capsys)
 
 def test_a_device_needs_an_endpoint(capsys):
     assert cli.main(["device", "--node-id", "3"]) == 2
-    assert "--listen or --connect" in capsys.readouterr().err
+    assert "at least one endpoint in listen or connect" in capsys.readouterr().err
 
 
 def test_one_process_serves_several_channels_each_with_its_own_options_in_order():

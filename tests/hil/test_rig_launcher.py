@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import stat
+import subprocess
 import sys
 import time
 from dataclasses import replace
@@ -13,6 +15,7 @@ import pytest
 
 from brahma.errors import ConfigError
 from brahma.hil.launcher import (
+    NODE_MODULES,
     Launcher,
     LaunchError,
     LaunchOptions,
@@ -21,6 +24,7 @@ from brahma.hil.launcher import (
     port_of,
     resolve_endpoints,
 )
+from brahma.hil.plan import DevicePlan, TargetPlan
 from brahma.hil.rig import device_channels, device_nodes, load_rig, node_ids, parse_rig
 from brahma.host.commands import device as device_command
 
@@ -37,38 +41,64 @@ def test_plan_of_each_bundled_rig(tmp_path):
         assert len(set(ports)) == len(ports) and all(0 < p < 65536 for p in ports), name
         target = plan.target.endpoint
         for p in plan.processes:
-            argv = " ".join(p.argv)
-            if p.role in ("controller", "device", "host"):
-                assert target in argv, (name, p.name)  # everyone reaches the target
+            if p.role in ("controller", "device"):
+                assert p.plan.connect == (target,), (name, p.name)  # everyone reaches the target
+            if p.role == "host":
+                assert target in p.argv
             if p.role == "target":
-                assert "--wait-start" in argv and "--token=tok" in argv
+                assert p.plan.listen == target and p.plan.wait_start and p.plan.token == "tok"
+            if p.plan is not None:  # started from its plan file, and nothing else
+                assert p.argv == (sys.executable, "-m", NODE_MODULES[p.role], "--plan",
+                                  str(tmp_path / f"{p.name}.plan.json")), (name, p.name)
         assert plan.dashboard_url.startswith("http://127.0.0.1:")
 
 
-def test_a_token_that_starts_with_a_dash_reaches_the_nodes(tmp_path):
-    """token_urlsafe tokens can start with "-": `--token -x` would read it as an option."""
-    from brahma.hil.nodes.target import _parser
-    from brahma.host.cli import build_parser
+def test_plan_files_hold_the_plans_and_the_token_is_on_no_command_line(tmp_path):
+    """token_urlsafe tokens can start with "-"; the token is in the target's plan file (mode
+    0600) and the dashboard's environment, in no command line and not in plan.json."""
+    plan = plan_rig(load_rig("hybrid"), tmp_path, LaunchOptions(token="-Ab_9", headless=False,
+                                                                grace_s=1.0))
+    for p in plan.processes:
+        assert "-Ab_9" not in " ".join(p.argv), p.name
+    host = plan.process("host")
+    assert host.env == {"BRAHMA_TOKEN": "-Ab_9"}
+    plan = _stand_in_ready(plan, "controller")
+    plan = _stand_in(plan, "device_IV_theta5", "import time; time.sleep(30)")
+    plan = _stand_in_target_not_ready(plan, "stand-in", [])
+    with pytest.raises(LaunchError, match="stand-in"):
+        Launcher(plan).start()  # (the plan files are written first)
+    for p in plan.processes:
+        if p.plan is not None:
+            assert stat.S_IMODE(p.plan_path.stat().st_mode) == 0o600, p.name
+            assert type(p.plan).read(p.plan_path) == p.plan, p.name
+    assert TargetPlan.read(plan.target.plan_path).token == "-Ab_9"
+    text = (tmp_path / "plan.json").read_text()
+    assert "-Ab_9" not in text
+    assert [d["plan"] for d in json.loads(text)["processes"]] == [
+        None if p.plan_path is None else str(p.plan_path) for p in plan.processes]
 
-    plan = plan_rig(load_rig("classical"), tmp_path, LaunchOptions(token="-Ab_9", headless=False))
-    target = next(p for p in plan.processes if p.role == "target")
-    i = target.argv.index("brahma.hil.nodes.target")
-    assert _parser().parse_args(target.argv[i + 1:]).token == "-Ab_9"
-    host = next(p for p in plan.processes if p.role == "host")
-    args = build_parser().parse_args(host.argv[host.argv.index("dashboard"):])
-    assert args.token == "-Ab_9"
+
+@pytest.mark.parametrize("role", ["target", "controller", "device"])
+def test_a_node_refuses_a_bad_plan_file_naming_the_field(tmp_path, role):
+    plan = plan_rig(load_rig("hybrid"), tmp_path, LaunchOptions(token="t"))
+    spec = next(p for p in plan.processes if p.role == role)
+    data = json.loads(spec.plan.to_json())
+    data["no_such_option"] = 1
+    path = tmp_path / "bad.plan.json"
+    path.write_text(json.dumps(data))
+    done = subprocess.run([sys.executable, "-m", NODE_MODULES[role], "--plan", str(path)],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2, done.stderr
+    assert f"{role} plan {path}: field 'no_such_option': unknown field" in done.stderr
 
 
 def test_run_options_reach_the_target(tmp_path, capsys):
     """`brahma run`'s checks of its own options, and the lag guard's reaching the target."""
-    from brahma.hil.nodes.target import _parser
     from brahma.host.cli import main
 
-    for opts, lag_s in ((LaunchOptions(token="t"), 0.1), (LaunchOptions(token="t", max_lag_ms=0),
+    for opts, lag_s in ((LaunchOptions(token="t"), 0.1), (LaunchOptions(token="t", max_lag_s=0),
                                                             0.0)):
-        target = plan_rig(load_rig("classical"), tmp_path, opts).target
-        i = target.argv.index("brahma.hil.nodes.target")
-        assert _parser().parse_args(target.argv[i + 1:]).max_lag_ms * 1e-3 == lag_s
+        assert plan_rig(load_rig("classical"), tmp_path, opts).target.plan.max_lag_s == lag_s
     for bad, words in ((["--max-lag-ms", "-5"], "--max-lag-ms"),
                        (["--max-lag-ms", "nan"], "--max-lag-ms"),
                        (["--stale-after", "0"], "--stale-after"),
@@ -92,25 +122,25 @@ def test_device_wiring(tmp_path):
     assert dev.channels == (0, 1, 2, 3)
     assert dev.joints == tuple(f"IV_theta{k}" for k in range(3, 7))
     assert dev.endpoint == plan.endpoints["drive_IV"]
-    argv = list(dev.argv)
-
-    def each(option):
-        return [argv[i + 1] for i, a in enumerate(argv) if a == option]
-
-    # each --channel with its joint, seed and substep, in the same order
-    assert each("--channel") == ["0", "1", "2", "3"]
-    assert each("--joint") == ["theta3", "theta4", "theta5", "theta6"]
-    assert each("--finger") == ["IV"] * 4 and each("--seed") == ["0", "1", "2", "3"]
-    assert each("--node-id") == ["16"] and each("--listen") == [dev.endpoint]
+    d = dev.plan
+    assert d.node_id == 16 and d.listen == (dev.endpoint,) and d.period_s == 1e-3
+    # each channel with its joint, seed and substep, in the same order
+    assert [(c.channel, c.finger, c.joint, c.seed) for c in d.channels] == [
+        (k - 3, "IV", f"theta{k}", k - 3) for k in range(3, 7)]
     # the distal joint's light link needs a finer device substep than the others
-    sub = dict(zip(dev.joints, map(float, each("--substep-s")), strict=True))
+    sub = dict(zip(dev.joints, (c.substep_s for c in d.channels), strict=True))
     assert sub["IV_theta6"] < sub["IV_theta3"] == sub["IV_theta4"] == sub["IV_theta5"]
-    # the command line is one the device command accepts, with the channels paired as above
+    # `brahma device` builds the same plan from the options that say it
+    args = ["device", "--node-id", "16", "--listen", dev.endpoint, "--connect",
+            plan.target.endpoint, "--rig", proto.name, "--finger", "IV",
+            "--idle-timeout-s", f"{d.idle_timeout_s!r}"]
+    for c in d.channels:
+        args += ["--channel", str(c.channel), "--joint", c.joint, "--seed", str(c.seed),
+                 "--substep-s", repr(c.substep_s)]
     parser = argparse.ArgumentParser()
     device_command.register(parser.add_subparsers())
-    parsed = device_command.per_channel(parser.parse_args(argv[argv.index("device"):]))
-    assert [(c["channel"], c["joint"], c["seed"]) for c in parsed] == [
-        (k - 3, f"theta{k}", k - 3) for k in range(3, 7)]
+    parsed = parser.parse_args(args)
+    assert DevicePlan.from_args(parsed, channels=device_command.per_channel(parsed)) == d
     hybrid_dev = plan_rig(hybrid, tmp_path, LaunchOptions(token="t")).process(
         "device_IV_theta5")
     assert hybrid_dev.channels == (6,) and hybrid_dev.node_id == 22
@@ -135,13 +165,13 @@ def test_as_fast_as_possible_refuses_device_nodes(tmp_path):
         plan_rig(load_rig("hybrid"), tmp_path, LaunchOptions(token="t", realtime=False))
     plan = plan_rig(load_rig("hybrid"), tmp_path, LaunchOptions(token="t", realtime=False,
                                                                 device_mode="lockstep"))
-    dev = " ".join(plan.process("device_IV_theta5").argv)
-    assert "--mode lockstep" in dev and "--period-s 0.001" in dev
-    assert "--afap" in plan.target.argv and "lockstep" in plan.target.argv
+    dev = plan.process("device_IV_theta5").plan
+    assert dev.mode == "lockstep" and dev.period_s == 1e-3
+    assert not plan.target.plan.realtime and plan.target.plan.device_mode == "lockstep"
     plan = plan_rig(load_rig("classical"), tmp_path, LaunchOptions(token="t", inject="drop=0.1"))
-    assert plan.target.argv[-2:] == ("--inject", "drop=0.1")
-    ctl = plan.process("controller").argv
-    assert ctl[ctl.index("--inject") + 1] == "drop=0.1"
+    assert plan.target.plan.inject == "drop=0.1"
+    ctl = plan.process("controller").plan
+    assert ctl.inject == "drop=0.1" and ctl.node_name == "controller"
 
 
 def _stand_in(plan, name, code):

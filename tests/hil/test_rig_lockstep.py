@@ -6,15 +6,16 @@ with the parameters the target sent, the codes back onto the IP220 pins at the s
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
 
 import numpy as np
 import pytest
 
-from brahma.hil.nodes.target import RigTarget, RigTargetOptions
+from brahma.hil.nodes.target import RigTarget
+from brahma.hil.plan import TargetPlan
 from brahma.hil.rig import load_rig
 from brahma.hil.scenario import scenario_for
+from brahma.hil.spawn import ChildProcess
 from brahma.hil.target import Target, TargetOptions
 from brahma.logs import read_log
 from brahma.rt import RtSettings
@@ -31,15 +32,14 @@ def runs(tmp_path_factory):
                                                     log_path=d / "local.mcap"))
     local_result = local.run(DURATION_S)
     port = free_local_port()
-    node = subprocess.Popen(
+    node = ChildProcess(  # `brahma controller`; killed at the end if it is still there
         [sys.executable, "-m", "brahma.host.node_command", "controller", "--rig", "classical",
          "--connect", f"tcp/127.0.0.1:{port}", "--no-rt", "--log", str(d / "node.mcap")],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        "controller", stop_signals=())
     try:
-        rt = RigTarget(rig, RigTargetOptions(
-            listen=f"tcp/127.0.0.1:{port}", token="t", ready_timeout_s=30,
-            target=TargetOptions(realtime=False, rt=RtSettings.none(),
-                                 log_path=d / "remote.mcap")))
+        rt = RigTarget(TargetPlan(
+            rig="classical", listen=f"tcp/127.0.0.1:{port}", token="t", ready_timeout_s=30,
+            duration_s=DURATION_S, realtime=False, rt=False, log=d / "remote.mcap"), rig=rig)
         try:
             rt.connect()
             rt.start(DURATION_S)
@@ -47,11 +47,10 @@ def runs(tmp_path_factory):
             summary = rt.summary()
         finally:
             rt.close()
-        out, err = node.communicate(timeout=30)
+        node.wait(30)
     finally:
-        if node.poll() is None:
-            node.kill()
-    return local_result, remote_result, summary, d, node.returncode, out, err
+        code = node.stop()
+    return local_result, remote_result, summary, d, code, node.output(), node.stderr()
 
 
 def test_lockstep_run_equals_the_in_process_run(runs):

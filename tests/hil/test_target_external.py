@@ -225,7 +225,7 @@ def test_stop_ends_the_run_and_the_log_has_the_changes_and_the_estop(run, client
     stop = client.stop()
     assert stop.status == ReplyStatus.OK and stop.tick >= estop.tick
     assert proc.proc.wait(20.0) == 0
-    assert "brahma target: stopped after" in proc.proc.stdout.read()
+    assert "brahma target: stopped after" in proc.output()
     log = read_log(path)
     assert log.complete and log.end is not None
     omega = [p for p in log.params if p.name == "reference.omega"]

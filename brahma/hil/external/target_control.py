@@ -43,6 +43,7 @@ from collections.abc import Sequence
 from typing import TextIO
 
 from brahma.errors import ConfigError
+from brahma.hil.defaults import TOKEN_ENV
 from brahma.hil.external.protocol import RunReport
 from brahma.hil.external.server import ExternalModeServer, RunControlError, check_loopback
 from brahma.hil.external.timing import TimedTask
@@ -260,7 +261,7 @@ def run_external(target: Target, control: TargetControl, endpoint: str, token: s
     generated = not token
     token = token or secrets.token_urlsafe(18)
     with serve_external(target, control, endpoint, token, allow_remote=allow_remote):
-        note = (f"; generated token {token} (give --token or env BRAHMA_TOKEN to choose one)"
+        note = (f"; generated token {token} (give --token or env {TOKEN_ENV} to choose one)"
                 if generated else "")
         print(f"brahma target: External Mode on {endpoint}{note}", file=target.out, flush=True)
         ready = {"ready": True, "ext": endpoint, "pid": os.getpid()}

@@ -11,6 +11,9 @@ relays: a change the target made at tick k is applied at the first frame of tick
 after it arrived (`late` counts those that came after that frame). The reference is computed
 here, from those parameters, at the frame's time t = tick / base rate.
 
+Run as a process from its plan (`brahma.hil.plan.ControllerPlan`): `python -m
+brahma.hil.nodes.controller --plan FILE` (the launcher), or `brahma controller` (its options).
+
 Lifecycle: READY once the link is open and a peer is connected (a JSON line {"ready": true,
 ...} on stdout from `serve`); it runs while frames come. STOP (command topic) or SIGTERM/SIGINT
 ends it (exit 0); ESTOP holds the servo in reset and sends 0 V until RESET; no sensor frame for
@@ -26,6 +29,7 @@ import json
 import os
 import sys
 import threading
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
@@ -34,8 +38,10 @@ import numpy as np
 
 from brahma.blocks.servo_node import ServoNode, ServoNodeState
 from brahma.errors import ConfigError
+from brahma.hil.defaults import BASE_RATE_HZ
 from brahma.hil.device_board import COMMAND_TOPIC
 from brahma.hil.logpump import LogPump
+from brahma.hil.plan import ControllerPlan, plan_main
 from brahma.hil.remote_controller import (
     ACKS_TOPIC,
     COMMANDS_TOPIC,
@@ -45,13 +51,19 @@ from brahma.hil.remote_controller import (
     STATUS_TOPIC,
     ControllerCode,
 )
+from brahma.hil.rig import Rig, load_rig
 from brahma.hil.rig_boards import ZERO_CODE
-from brahma.hil.scenario import reference_of
+from brahma.hil.scenario import reference_of, scenario_for
+from brahma.hil.target_params import default_values, param_specs
+from brahma.io.encoder import EncoderModel
 from brahma.logs import RunLogWriter
+from brahma.model.params import HandModel, load_hand
 from brahma.rt.params import ParameterError, ParamServer, ParamSpec, validate
+from brahma.rt.rtsetup import apply_node_rt, restore_thread
 from brahma.rt.signals import stop_on_signals
 from brahma.rt.taps import TapSet
 from brahma.rt.timing import now_ns
+from brahma.wire.faults import open_link
 from brahma.wire.link import Link
 from brahma.wire.schema import (
     AckStatus,
@@ -84,9 +96,9 @@ class ControllerConfig:
     rig: str = "default"
     listen: tuple[str, ...] = ()
     connect: tuple[str, ...] = ()
-    base_rate_hz: float = 1000.0
-    target_timeout_s: float = 0.5  # no frame for this long after the first: target lost
-    idle_timeout_s: float = 0.0  # no frame and no command for this long from the start: exit
+    base_rate_hz: float = BASE_RATE_HZ
+    target_timeout_s: float = ControllerPlan.target_timeout_s  # no frame since: target lost
+    idle_timeout_s: float = ControllerPlan.idle_timeout_s  # no frame, no command: exit (0: no)
     heartbeat_s: float = 0.1
     report_s: float = 1.0  # LINK_REPORT status period
 
@@ -353,7 +365,8 @@ class ControllerNode:
             self.link.close()
 
 
-def serve(node: ControllerNode, ready_timeout_s: float = 30.0, out: TextIO = sys.stdout) -> int:
+def serve(node: ControllerNode, ready_timeout_s: float = ControllerPlan.ready_timeout_s,
+          out: TextIO = sys.stdout) -> int:
     """Run `node` in this process: READY line, run until it ends, summary line; exit code."""
     try:
         with stop_on_signals() as stop:
@@ -370,3 +383,53 @@ def serve(node: ControllerNode, ready_timeout_s: float = 30.0, out: TextIO = sys
             return code
     finally:
         node.close()
+
+
+# ----------------------------------------------------------------------------- process
+
+def build(plan: ControllerPlan, rig: Rig, hand: HandModel, link: Link) -> ControllerNode:
+    """The node of `plan` (its rig and hand loaded) on `link`: the servo of the rig's joints,
+    state [angles; rates], tracked outputs the angles (Eq. 4.4); K arrives from the target
+    before the first frame (the node designs nothing itself)."""
+    sc = scenario_for(rig)
+    joints = tuple(rig.joint_names)
+    m = len(joints)
+    K = np.zeros((m, 3 * m))
+    E = np.hstack([np.eye(m), np.zeros((m, m))])
+    servo = ServoNode(K, E, EncoderModel.from_actuator(hand.actuator), sc.controller_period_s)
+    config = ControllerConfig(node_id=plan.node_id, target_node=plan.target_node, rig=rig.name,
+                              listen=plan.listen, connect=plan.connect,
+                              base_rate_hz=sc.base_rate_hz,
+                              target_timeout_s=plan.target_timeout_s,
+                              idle_timeout_s=plan.idle_timeout_s)
+    return ControllerNode(servo, param_specs(m), default_values(sc, joints, K), config,
+                          link=link, log_path=plan.log, joint_names=joints)
+
+
+def run(plan: ControllerPlan) -> int:
+    """The controller node process of `plan` (module docstring); its exit code."""
+    rig, hand = load_rig(plan.rig), load_hand(plan.hand)  # refused before any RT setting
+    restore = None
+    if plan.rt:  # the link's threads, made while this one is SCHED_FIFO, inherit it
+        restore = apply_node_rt(plan.fifo_priority, "brahma controller")
+    sys.setswitchinterval(0.0005)
+    link = open_link(plan.node_id, inject=plan.inject, node_name=plan.node_name, rig=rig.name,
+                     listen=list(plan.listen), connect=list(plan.connect))
+    try:
+        node = build(plan, rig, hand, link)
+        if restore is not None:  # the log's threads (started by the node's run): normal
+            restore_thread(restore)
+        print(f"brahma controller: node {plan.node_id} for rig {rig.name} ({node.servo.m} "
+              f"channels, Ts {node.servo.Ts * 1e3:g} ms); listen {list(plan.listen)}, connect "
+              f"{list(plan.connect)}", file=sys.stderr, flush=True)
+        return serve(node, plan.ready_timeout_s)
+    finally:
+        link.close()
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    return plan_main(ControllerPlan, run, argv, "brahma.hil.nodes.controller")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -37,6 +37,10 @@ real drive disables all its axes on a fault, and is reported (MODEL_FAULT) on ev
 status, naming the channel that faulted. A DAC frame without a channel's code disables that
 channel only (its analog input is not driven). With `idle_timeout_s` > 0, a node that received
 no DAC frame and no command for that long exits 3, so no orphan stays behind.
+
+Run as a process from its plan (`brahma.hil.plan.DevicePlan`, one `ChannelPlan` per motor):
+`python -m brahma.hil.nodes.device --plan FILE` (the launcher), or `brahma device` (its
+options).
 """
 
 from __future__ import annotations
@@ -64,8 +68,11 @@ from brahma.hil.device_board import (
     sensors_topic,
     status_topic,
 )
+from brahma.hil.plan import DevicePlan, plan_main
 from brahma.io.counter import to_signed
 from brahma.io.dac import DacBoard
+from brahma.model.params import HandModel, load_hand
+from brahma.rt.rtsetup import apply_node_rt
 from brahma.rt.signals import stop_on_signals
 from brahma.rt.stats import TimingRecorder
 from brahma.rt.timing import now_ns, wait_until
@@ -97,11 +104,11 @@ class NodeConfig:
     rig: str = "default"
     listen: tuple[str, ...] = ()
     connect: tuple[str, ...] = ()
-    mode: str = "free"
-    period_s: float = 1e-3
-    watchdog_s: float = 0.1
-    heartbeat_s: float = 0.05
-    idle_timeout_s: float = 0.0  # 0: never
+    mode: str = DevicePlan.mode
+    period_s: float = DevicePlan.period_s
+    watchdog_s: float = DevicePlan.watchdog_s
+    heartbeat_s: float = DevicePlan.heartbeat_s
+    idle_timeout_s: float = DevicePlan.idle_timeout_s  # 0: never
     spin_s: float = 0.0  # busy-wait before each deadline (free mode)
 
     def __post_init__(self) -> None:
@@ -519,3 +526,52 @@ def serve(model: dm.DeviceModel | Sequence[dm.DeviceModel],
             return code
     finally:
         node.close()
+
+
+# ----------------------------------------------------------------------------- process
+
+def build_axes(plan: DevicePlan, hand: HandModel | None = None
+               ) -> tuple[list[dm.DeviceModel], list[dm.DeviceState]]:
+    """Each channel's motor model and initial state, as `plan` describes them (the unit drawn
+    from the channel's seed, its load the finger joint it carries); the node builds them so,
+    and so can an offline replica of it. `hand`: plan.hand's, loaded unless given."""
+    sensing = dm.Sensing(encoder_jitter_counts=plan.encoder_jitter_counts,
+                         current_noise_v=plan.current_noise_v)
+    hand = hand or load_hand(plan.hand)
+    models, states = [], []
+    for c in plan.channels:
+        try:
+            model, noise_seed = dm.build_named(
+                plan.unit, seed=c.seed, tolerance=not plan.exact_unit, load=plan.load,
+                finger=c.finger, joint=c.joint, load_inertia=plan.load_inertia,
+                sensing=sensing, substep_s=c.substep_s, hand=hand)
+        except ConfigError as e:
+            raise ConfigError(f"channel {c.channel}: {e}" if len(plan.channels) > 1
+                              else str(e)) from None
+        models.append(model)
+        states.append(dm.initial_state(model, noise_seed))
+    return models, states
+
+
+def node_config(plan: DevicePlan) -> NodeConfig:
+    return NodeConfig(node_id=plan.node_id, channels=tuple(c.channel for c in plan.channels),
+                      rig=plan.rig, listen=plan.listen, connect=plan.connect, mode=plan.mode,
+                      period_s=plan.period_s, watchdog_s=plan.watchdog_s,
+                      heartbeat_s=plan.heartbeat_s, idle_timeout_s=plan.idle_timeout_s)
+
+
+def run(plan: DevicePlan) -> int:
+    """The device node process of `plan` (module docstring); its exit code."""
+    models, states = build_axes(plan)
+    config = node_config(plan)
+    if plan.rt:  # the link's threads, opened by serve from this thread, inherit it
+        apply_node_rt(plan.fifo_priority, "brahma device")
+    return serve(models, states, config)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    return plan_main(DevicePlan, run, argv, "brahma.hil.nodes.device")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

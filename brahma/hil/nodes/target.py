@@ -1,8 +1,8 @@
 """The target process of a rig (spec §0, §6; docs/rig.md): `brahma.hil.target.Target` wired to
 the rig's other nodes over the link, with External Mode on the same link.
 
-    rt = RigTarget(load_rig("classical"), RigTargetOptions(listen="tcp/127.0.0.1:7447",
-                   token="s3cret", target=TargetOptions(log_path=Path("target.mcap"))))
+    rt = RigTarget(TargetPlan(rig="classical", listen="tcp/127.0.0.1:7447", token="s3cret",
+                              log=Path("target.mcap")))
     rt.connect()            # the controller node and every device answered (or NodeMissingError)
     rt.start(duration_s=10)
     result = rt.wait()
@@ -17,11 +17,10 @@ What the rig changes in the target:
   the next controller step, relayed to the controller node as ESTOP; RESET then START re-arm
   it, the node's servo reset). A target runs once.
 
-Run as a process (what the launcher starts):
-    python -m brahma.hil.nodes.target --rig classical --listen tcp/127.0.0.1:7447 --token T \\
-        --duration 10 --log target.mcap
+Run as a process (what the launcher starts), from its plan (`brahma.hil.plan.TargetPlan`):
+    python -m brahma.hil.nodes.target --plan target.plan.json
 It prints {"ready": true, ...} on stdout once every node answered ({"ready": false, "error",
-"missing": [nodes]} and exit 2 if not), runs at once (--wait-start: once a line "start"
+"missing": [nodes]} and exit 2 if not), runs at once (plan.wait_start: once a line "start"
 comes on stdin, the launcher's start gate), sends STOP to the nodes at the end,
 prints its summary as one JSON line and exits 0 (completed or stopped) or 1 (fault: the
 watchdog, a stale device stream, ...). SIGINT/SIGTERM, or the launcher's death, stop it.
@@ -29,7 +28,6 @@ watchdog, a stale device stream, ...). SIGINT/SIGTERM, or the launcher's death, 
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import signal
@@ -37,14 +35,15 @@ import sys
 import threading
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
-from pathlib import Path
+from dataclasses import replace
 from typing import Any, TextIO
 
-from brahma.errors import BrahmaError, ConfigError, UsageError
+from brahma.errors import BrahmaError, ConfigError
+from brahma.hil.defaults import TARGET_ID
 from brahma.hil.device_board import COMMAND_TOPIC, DeviceLinkError
 from brahma.hil.external.server import ExternalModeServer, RunControlError
 from brahma.hil.external.target_control import TargetControl
+from brahma.hil.plan import TargetPlan, plan_main
 from brahma.hil.remote_controller import (
     PARAMS_TOPIC,
     REMOTE_TAPS,
@@ -53,7 +52,7 @@ from brahma.hil.remote_controller import (
     RemoteController,
     controller_link_report,
 )
-from brahma.hil.rig import TARGET_ID, Rig, device_channels, device_process_name, load_rig, node_ids
+from brahma.hil.rig import Rig, device_channels, device_process_name, load_rig, node_ids
 from brahma.hil.rig_boards import HybridCoupling, RigBoardSet
 from brahma.hil.scenario import Scenario, scenario_for
 from brahma.hil.target import Target, TargetOptions, TargetResult
@@ -77,54 +76,48 @@ class NodeMissingError(BrahmaError):
         self.missing = list(missing)
 
 
-@dataclass(frozen=True)
-class RigTargetOptions:
-    """listen: the target's endpoint (the rig's target node). policy: after the watchdog fired,
-    "stop" the run (default) or "degrade" (0 V until commands return). sync_wait_s: how long a
-    controller tick waits for its command (0: none, commands act from the tick after they
-    arrive; docs/rig.md). first_command_s: the watchdog's start allowance. max_lag_s: past this
-    lag behind real time the outputs go to 0 V (`watchdog.LagGuard`; 0: no guard)."""
+# as fast as possible with a controller node: a controller tick waits this long for its command
+AFAP_SYNC_WAIT_S = 0.5
 
-    listen: str
-    token: str
-    policy: str = "stop"
-    sync_wait_s: float = 0.0
-    device_mode: str = "free"
-    stale_after: int = 50  # on-time reads without a new device sample: stale
-    first_command_s: float = 2.0
-    max_lag_s: float = 0.1
-    ready_timeout_s: float = 30.0
-    link_priority: int | None = 50  # SCHED_FIFO of the link's threads when rt is requested
-    inject: str | None = None  # link faults on this node's publishers (`brahma.wire.faults`)
-    target: TargetOptions = field(default_factory=TargetOptions)
+
+def target_options(plan: TargetPlan) -> TargetOptions:
+    """The in-process target's options of a rig target's plan."""
+    return TargetOptions(realtime=plan.realtime,
+                         rt=RtSettings() if plan.rt else RtSettings.none(),
+                         overrun=OverrunPolicy("catch_up"), log_path=plan.log,
+                         trace_path=plan.trace, status_every_s=plan.status_every_s)
 
 
 class RigTarget:
-    """The target of a rig, its link and External Mode (module docstring)."""
+    """The target of a rig, its link and External Mode (module docstring). `rig`, `hand`,
+    `params_file`: the plan's, loaded here unless given."""
 
-    def __init__(self, rig: Rig, options: RigTargetOptions, *, hand: HandModel | None = None,
-                 params_file: ParamsFile | None = None, scenario: Scenario | None = None,
-                 out: TextIO | None = None) -> None:
-        self.rig, self.options = rig, options
+    def __init__(self, plan: TargetPlan, *, rig: Rig | None = None,
+                 hand: HandModel | None = None, params_file: ParamsFile | None = None,
+                 scenario: Scenario | None = None, out: TextIO | None = None) -> None:
+        rig = rig or load_rig(plan.rig)
+        self.rig = rig
         self.out = out or sys.stderr
         self.ids = node_ids(rig)
         self.remote = rig.controller != rig.nodes_of("target")[0].name
-        opt = options.target
-        if not opt.realtime and self.remote and options.sync_wait_s <= 0:
-            options = replace(options, sync_wait_s=0.5)  # lockstep: as fast as the answers
-            self.options = options
-        hand = hand or load_hand()
+        if not plan.realtime and self.remote and plan.sync_wait_s <= 0:
+            plan = replace(plan, sync_wait_s=AFAP_SYNC_WAIT_S)  # lockstep: as fast as answers
+        self.plan = plan
+        opt = target_options(plan)
+        hand = hand or load_hand(plan.hand)
+        if params_file is None and plan.params is not None:
+            params_file = load_params_file(plan.params, param_specs(len(rig.joint_names)))
         scenario = scenario or scenario_for(rig)
         # the link's threads (Zenoh's, and one per subscription) are made below: at SCHED_FIFO
         # link_priority they are not kept waiting by the log threads (at 1) on a busy machine
         self.link_fifo, restore = None, None
-        if opt.rt.fifo_priority is not None and options.link_priority is not None:
-            thread_rt, restore = apply_thread(RtSettings.none(), options.link_priority)
+        if opt.rt.fifo_priority is not None and plan.link_priority is not None:
+            thread_rt, restore = apply_thread(RtSettings.none(), plan.link_priority)
             self.link_fifo = thread_rt.sched_fifo
         try:
-            self.link = open_link(TARGET_ID, inject=options.inject,
+            self.link = open_link(TARGET_ID, inject=plan.inject,
                                   node_name=rig.nodes_of("target")[0].name, rig=rig.name,
-                                  listen=[options.listen])
+                                  listen=[plan.listen])
         except BaseException:
             if restore is not None:
                 restore_thread(restore)
@@ -136,9 +129,9 @@ class RigTarget:
             self.boards = RigBoardSet(len(joints), encoder, link=self.link,
                                       devices={joints.index(j): c
                                                for j, c in self.devices.items()},
-                                      device_mode=options.device_mode,
-                                      stale_after=options.stale_after,
-                                      activate_timeout_s=options.ready_timeout_s,
+                                      device_mode=plan.device_mode,
+                                      stale_after=plan.stale_after,
+                                      activate_timeout_s=plan.ready_timeout_s,
                                       sync_timeout_s=0.01 if opt.realtime else 1.0)
             self.rc: RemoteController | None = None
             self.lateness = TickLateness(scenario.base_period_s, opt.realtime)  # the hooks
@@ -174,7 +167,7 @@ class RigTarget:
             rates = self.control.signal_rates() | dict.fromkeys(REMOTE_TAPS,
                                                                 scenario.base_rate_hz)
             self.server = ExternalModeServer(self.link, self.target.params, self.target.taps,
-                                             self.control, options.token,
+                                             self.control, plan.token,
                                              base_rate_hz=scenario.base_rate_hz, rig=rig.name,
                                              signal_rates=rates)
             self.server.start()
@@ -187,15 +180,16 @@ class RigTarget:
 
     # ---- construction pieces
     def _remote_controller(self, target: Target) -> RemoteController:
-        o = self.options
+        plan = self.plan
         self.rc = RemoteController(
             self.link, self.boards, target.params, target.plant.encoder,
             target.add_tap, joint_names=target.joint_names, initial=target.initial,
             controller_node=self.ids[self.rig.controller],
             divisor=self.rig.controller_divisor, base_period_s=target.scenario.base_period_s,
-            watchdog_periods=self.rig.watchdog_periods, policy=o.policy,
-            sync_wait_s=o.sync_wait_s, first_command_s=o.first_command_s,
-            lateness=self.lateness, max_lag_s=o.max_lag_s)
+            watchdog_periods=self.rig.watchdog_periods,
+            policy="degrade" if plan.degrade else "stop",
+            sync_wait_s=plan.sync_wait_s, first_command_s=plan.first_command_s,
+            lateness=self.lateness, max_lag_s=plan.max_lag_s)
         self.rc.log_event = self._log_event
         return self.rc
 
@@ -224,7 +218,7 @@ class RigTarget:
     def connect(self) -> None:
         """Wait for the controller node (parameters synced) and every device's first sample;
         NodeMissingError names whoever did not answer within `ready_timeout_s`."""
-        deadline = time.monotonic() + self.options.ready_timeout_s
+        deadline = time.monotonic() + self.plan.ready_timeout_s
         if self.remote:
             self._connect_controller(deadline)
         try:
@@ -246,7 +240,7 @@ class RigTarget:
 
         if not self.link.wait_for_node(node, left()):
             raise NodeMissingError([name], f"controller node {name!r} (node {node}) did not "
-                                   f"answer a ping within {self.options.ready_timeout_s} s")
+                                   f"answer a ping within {self.plan.ready_timeout_s} s")
         for topic in (SENSORS_TOPIC, PARAMS_TOPIC):
             if not self.link.wait_for_subscribers(topic, left()):
                 raise NodeMissingError([name], f"controller node {name!r} has no subscriber "
@@ -373,68 +367,6 @@ class RigTarget:
 
 # ----------------------------------------------------------------------------- process
 
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m brahma.hil.nodes.target",
-                                description=__doc__.split("\n\n")[0],
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--rig", required=True, help="bundled rig name or rig TOML file")
-    p.add_argument("--listen", required=True, help="the target's endpoint tcp/HOST:PORT")
-    p.add_argument("--token", default=os.environ.get("BRAHMA_TOKEN"),
-                   help="External Mode token (default: env BRAHMA_TOKEN)")
-    p.add_argument("--duration", type=float, default=None, help="seconds (default: until "
-                   "STOP or a signal)")
-    p.add_argument("--log", type=Path, default=None)
-    p.add_argument("--trace", type=Path, default=None)
-    p.add_argument("--degrade", action="store_true",
-                   help="after the watchdog fired: 0 V until commands return (default: stop)")
-    p.add_argument("--sync-wait-s", type=float, default=0.0)
-    p.add_argument("--first-command-s", type=float, default=2.0)
-    p.add_argument("--max-lag-ms", type=float, default=100.0,
-                   help="past this lag behind real time: 0 V, then stop (or, --degrade, until "
-                   "caught up); 0: no guard (default 100)")
-    p.add_argument("--device-mode", default="free")
-    p.add_argument("--stale-after", type=int, default=50)
-    p.add_argument("--no-rt", action="store_true")
-    p.add_argument("--afap", action="store_true")
-    p.add_argument("--link-priority", type=lambda v: None if v == "none" else int(v),
-                   default=50, help="SCHED_FIFO priority of the link's threads (or none)")
-    p.add_argument("--status-every", type=float, default=2.0)
-    p.add_argument("--ready-timeout-s", type=float, default=30.0)
-    p.add_argument("--params", type=Path, default=None)
-    p.add_argument("--hand", type=Path, default=None)
-    p.add_argument("--inject", default=None, metavar="SPEC",
-                   help="link faults on this node's publishers (brahma.wire.faults spec)")
-    p.add_argument("--wait-start", action="store_true",
-                   help="after READY, wait for a line 'start' on stdin before running")
-    return p
-
-
-def build(args: argparse.Namespace) -> RigTarget:
-    if not args.token:
-        raise UsageError("--token (or env BRAHMA_TOKEN) is required")
-    if args.afap and args.duration is None:
-        raise UsageError("--afap needs --duration")
-    rig = load_rig(args.rig)
-    hand = load_hand(args.hand)
-    params_file = None
-    if args.params is not None:
-        params_file = load_params_file(args.params, param_specs(len(rig.joint_names)))
-    topt = TargetOptions(realtime=not args.afap,
-                         rt=RtSettings.none() if args.no_rt else RtSettings(),
-                         overrun=OverrunPolicy("catch_up"), log_path=args.log,
-                         trace_path=args.trace, status_every_s=args.status_every)
-    options = RigTargetOptions(listen=args.listen, token=args.token,
-                               policy="degrade" if args.degrade else "stop",
-                               sync_wait_s=args.sync_wait_s, device_mode=args.device_mode,
-                               stale_after=args.stale_after,
-                               first_command_s=args.first_command_s,
-                               max_lag_s=args.max_lag_ms * 1e-3,
-                               ready_timeout_s=args.ready_timeout_s,
-                               link_priority=args.link_priority, inject=args.inject,
-                               target=topt)
-    return RigTarget(rig, options, hand=hand, params_file=params_file)
-
-
 def _start_gate(stop: threading.Event) -> bool:
     """Wait for a line "start" on stdin; False on EOF or when `stop` is set."""
     got = threading.Event()
@@ -452,15 +384,15 @@ def _start_gate(stop: threading.Event) -> bool:
     return got.is_set()
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+def run(plan: TargetPlan) -> int:
+    """The target process (module docstring); its exit code."""
     sys.setswitchinterval(0.0005)  # the loop thread gets the GIL back quickly
     stop = threading.Event()
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, lambda *_: stop.set())
     parent = os.getppid()
     try:
-        rt = build(args)
+        rt = RigTarget(plan)
     except (BrahmaError, OSError) as e:
         print(json.dumps({"ready": False, "error": str(e)}), flush=True)
         print(f"rig target: {e}", file=sys.stderr, flush=True)
@@ -473,15 +405,15 @@ def main(argv: Sequence[str] | None = None) -> int:
                   flush=True)
             print(f"rig target: {e}", file=sys.stderr, flush=True)
             return 2
-        print(json.dumps({"ready": True, "rig": rt.rig.name, "listen": args.listen,
+        print(json.dumps({"ready": True, "rig": rt.rig.name, "listen": plan.listen,
                           "pid": os.getpid(), "joints": rt.rig.joint_names,
                           "physical": sorted(rt.devices)}), flush=True)
-        if args.wait_start and not _start_gate(stop):
+        if plan.wait_start and not _start_gate(stop):
             print("rig target: no start line (stdin closed or a signal); not run",
                   file=sys.stderr, flush=True)
             print(json.dumps(rt.summary(), default=str), flush=True)
             return 0
-        rt.start(args.duration)
+        rt.start(plan.duration_s)
         while not stop.wait(0.05):
             rt.poll_statuses()
             if not rt.running:
@@ -499,6 +431,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0 if result is None or result.ok else 1
     finally:
         rt.close()
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    return plan_main(TargetPlan, run, argv, "brahma.hil.nodes.target")
 
 
 if __name__ == "__main__":

@@ -13,6 +13,8 @@ from pathlib import Path
 from typing import Any
 
 from brahma.errors import BrahmaError, ConfigError, UsageError
+from brahma.hil.defaults import DEVICE_MODES
+from brahma.hil.plan import LaunchOptions
 
 _DESCRIPTION = """\
 Run a rig for the reference scenario (the servo of fingers III, IV, V against the steps of
@@ -43,13 +45,14 @@ def _positive(text: str) -> float:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    d = LaunchOptions  # the defaults are the launch options'
     p = sub.add_parser("run", help="run a rig (target, controller, devices, dashboard as "
                        "processes) and write its log and report", description=_DESCRIPTION,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--rig", default="classical",
                    help="sil, classical (default), hybrid, prototyping, or a rig TOML file")
-    p.add_argument("--duration", type=_positive, default=10.0, metavar="S",
-                   help="seconds of run (default 10)")
+    p.add_argument("--duration", type=_positive, default=d.duration_s, metavar="S",
+                   help="seconds of run (default %(default)s)")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="run directory (default runs/<timestamp>/ in the current directory)")
     p.add_argument("--headless", action="store_true", help="no dashboard")
@@ -62,10 +65,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--afap", action="store_true",
                    help="as fast as possible, in lockstep with the controller node (and the "
                         "device nodes: needs --device-mode lockstep)")
-    p.add_argument("--device-mode", choices=("free", "lockstep"), default="free",
+    p.add_argument("--device-mode", choices=DEVICE_MODES, default=d.device_mode,
                    help="device nodes on their own clock (default), or advancing one period "
                         "per DAC frame, in step with the plant")
-    p.add_argument("--sync-wait-s", type=float, default=0.0, metavar="S",
+    p.add_argument("--sync-wait-s", type=float, default=d.sync_wait_s, metavar="S",
                    help="each controller tick waits up to S for its command, so the plant step "
                         "of the same tick uses it (default 0: a command acts from the tick "
                         "after it arrives, as separate hardware)")
@@ -73,15 +76,15 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="parameter values and timed changes (see brahma target --help)")
     p.add_argument("--hand", type=Path, default=None, metavar="HAND.toml",
                    help="hand parameter file (default: the built-in BRAHMA hand)")
-    p.add_argument("--ready-timeout-s", type=_positive, default=60.0, metavar="S",
-                   help="seconds for every node to come up (default 60)")
-    p.add_argument("--stale-after", type=int, default=50, metavar="N",
+    p.add_argument("--ready-timeout-s", type=_positive, default=d.ready_timeout_s,
+                   metavar="S", help="seconds for every node to come up (default %(default)s)")
+    p.add_argument("--stale-after", type=int, default=d.stale_after, metavar="N",
                    help="device nodes: N on-time ticks without a sample is a stale stream "
-                        "(safe state; default 50)")
-    p.add_argument("--max-lag-ms", type=float, default=100.0, metavar="MS",
+                        "(safe state; default %(default)s)")
+    p.add_argument("--max-lag-ms", type=float, default=d.max_lag_s * 1e3, metavar="MS",
                    help="the target's lag guard: a tick this far behind real time puts the "
                         "outputs at 0 V, then stops the run (--degrade: until caught up); 0: "
-                        "no guard (default 100)")
+                        "no guard (default %(default)g)")
     p.add_argument("--inject", default=None, metavar="SPEC",
                    help="link faults on the publishers of the target and the controller node "
                         "(brahma.wire.faults spec, e.g. drop=0.05,delay=2ms,nodes=controller; "
@@ -103,7 +106,7 @@ def run_dir_for(out: Path | None) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
-    from brahma.hil.launcher import Launcher, LaunchError, LaunchOptions, describe_exit, plan_rig
+    from brahma.hil.launcher import Launcher, LaunchError, describe_exit, plan_rig
     from brahma.hil.rig import load_rig
     from brahma.host.client import ExternalModeClient
 
@@ -130,7 +133,7 @@ def run(args: argparse.Namespace) -> int:
                             sync_wait_s=args.sync_wait_s, params=args.params, hand=args.hand,
                             ready_timeout_s=args.ready_timeout_s,
                             stale_after=args.stale_after, device_mode=args.device_mode,
-                            max_lag_ms=args.max_lag_ms,
+                            max_lag_s=args.max_lag_ms * 1e-3,
                             inject=args.inject)
     try:
         plan = plan_rig(rig, run_dir.resolve(), options)
@@ -160,7 +163,7 @@ def run(args: argparse.Namespace) -> int:
     except (LaunchError, BrahmaError) as e:
         print(f"brahma run: error: {e}", file=out, flush=True)
     outcome = launcher.supervise()
-    facts = _facts(rig, plan, launcher, outcome, describe_exit, url)
+    facts = _facts(rig, plan, launcher, outcome, describe_exit, plan.dashboard_address)
     (run_dir / "summary.json").write_text(json.dumps(
         {**{k: v for k, v in facts.items()}, "target": outcome.target_summary,
          "messages": outcome.messages}, indent=2, default=str))

@@ -120,8 +120,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "integrator study's real-time choice)")
     p.add_argument("--substeps", type=_substeps, default=None, metavar="N|auto",
                    help="plant substeps per 1 ms tick (default auto: stable for the method)")
-    p.add_argument("--fifo-priority", type=_priority, default=80, metavar="P",
-                   help="SCHED_FIFO priority of the fastest task (default 80)")
+    p.add_argument("--fifo-priority", type=_priority, default=None, metavar="P",
+                   help="SCHED_FIFO priority of the fastest task (default: that of "
+                        "brahma.rt.RtSettings)")
     p.add_argument("--status-every", type=_non_negative, default=2.0, metavar="S",
                    help="seconds between status lines on stderr (0: none; default 2)")
     p.add_argument("--ext", default=None, metavar="tcp/127.0.0.1:PORT",
@@ -148,7 +149,7 @@ def _check(args: argparse.Namespace) -> None:
         raise UsageError("--token and --allow-remote go with --ext")
     if args.ext is not None:
         check_endpoint(args.ext, args.allow_remote)
-    if args.no_rt and args.fifo_priority != 80:
+    if args.no_rt and args.fifo_priority is not None:
         raise UsageError("--fifo-priority and --no-rt contradict each other")
     try:
         resolve_fingers(args.fingers)
@@ -173,7 +174,8 @@ def build_target(args: argparse.Namespace, task_wrapper: Any = None) -> Target:
     scenario = Scenario(fingers=args.fingers, coupling=args.coupling, armature=args.armature,
                         eigenvalues=args.eigs, reference=args.reference,
                         integrator=args.integrator, substeps=args.substeps)
-    rt = RtSettings.none() if args.no_rt else RtSettings(fifo_priority=args.fifo_priority)
+    rt = (RtSettings.none() if args.no_rt else RtSettings() if args.fifo_priority is None
+          else RtSettings(fifo_priority=args.fifo_priority))
     options = TargetOptions(mode=args.mode, realtime=not args.afap, rt=rt,
                             overrun=OverrunPolicy(args.overrun), log_path=args.log,
                             trace_path=args.trace, trace_steps=args.trace_steps,

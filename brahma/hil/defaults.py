@@ -1,0 +1,19 @@
+"""The rig's shared defaults, declared once and without heavy imports (the command-line parsers
+show them): the thesis rig's rates, the link's node ids and the safety limits. A rig file sets
+its own rates ([rates]) and watchdog ([link]); these are what holds without one."""
+
+from __future__ import annotations
+
+BASE_RATE_HZ = 1000.0  # plant and boards: 1 kHz (spec §5.3)
+CONTROLLER_DIVISOR = 4  # the controller every 4th base tick: 250 Hz, Ts = 4 ms (Appendix C)
+BASE_PERIOD_S = 1.0 / BASE_RATE_HZ
+CONTROLLER_PERIOD_S = CONTROLLER_DIVISOR / BASE_RATE_HZ
+
+WATCHDOG_PERIODS = 2  # controller periods without a command before 0 V (rig [link])
+MAX_LAG_S = 0.1  # a tick this far behind real time: 0 V (`watchdog.LagGuard`)
+READY_TIMEOUT_S = 60.0  # how long a node may take to come up (READY)
+STOP_GRACE_S = 5.0  # between the steps of a node's stop (its end, SIGINT, SIGTERM, SIGKILL)
+
+TARGET_ID, CONTROLLER_ID, DEVICE_ID_BASE = 1, 2, 16  # link node ids (`rig.node_ids`)
+DEVICE_MODES = ("free", "lockstep")  # a device node's clock (`brahma.hil.device_board`)
+TOKEN_ENV = "BRAHMA_TOKEN"  # the environment variable an External Mode client reads its token
