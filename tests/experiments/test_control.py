@@ -13,18 +13,18 @@ from scipy.linalg import expm
 from brahma.control.lqr import design_lqr
 from brahma.control.response import linear_response, settling_time
 from brahma.experiments import control as exp
-from brahma.experiments._control_metrics import (
+from brahma.experiments.control.metrics import (
     best_shift_lag,
     lag_chain_settling,
     lag_chain_step,
 )
-from brahma.experiments._control_setup import (
+from brahma.experiments.control.setup import (
     SCENARIOS,
     STEP_EQ_4_17,
     Reference,
     build_setup,
 )
-from brahma.experiments._control_sim import simulate_bdf, simulate_discrete, simulate_linear
+from brahma.experiments.control.sim import simulate_bdf, simulate_discrete, simulate_linear
 from brahma.host.commands.reproduce import chapters
 
 R = np.array(STEP_EQ_4_17)

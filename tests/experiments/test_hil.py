@@ -84,7 +84,8 @@ def test_h2_compares_the_two_motors_and_its_lockstep_has_no_timing_in_it(chapter
         assert r["lag_physical_behind_simulated_ms"] == pytest.approx(lag.lag_ms, abs=0.05)
         assert r["lockstep_mismatches"] == 0
         assert r["replica_max_abs_difference_rad"] == 0.0  # replayed here, count for count
-        assert r["device_node"]["frames"] == c["t_s"].size
+        # a frame per plant tick (4 per controller sample), then the safe state's 0 V frame
+        assert r["device_node"]["frames"] == 4 * c["t_s"].size + 1
     assert set(m["H2"]["device"]["differences"]) >= {"resistance", "torque_constant"}
 
 
@@ -134,6 +135,6 @@ def test_the_separate_tasks_report_their_lag_sources(chapter):
     assert sum(hist.values()) == round(m["H3_H4"]["window_s"] * 1000)
     mean = sum(k * v for k, v in hist.items()) / sum(hist.values())
     assert sep["predicted_read_lag_ms"] == pytest.approx(mean * 1.0)
-    for key in ("sample_age_at_read_ms", "controller_read_latency_ms", "used_sample_delay_ms",
+    for key in ("sample_age_at_read_ms", "read_after_tick_ms", "used_sample_delay_ms",
                 "device_motion_lag_ms", "held_motor_angle_lag_ms"):
         assert sep[key] is not None

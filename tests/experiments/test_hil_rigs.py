@@ -1,20 +1,25 @@
-"""The HIL chapter's rigs on their own: the classical finger rig against the project's target
-(tick for tick), the motor rig against the offline Appendix C run, the run options, the test
-signals and the one-difference device models."""
-
-import dataclasses
+"""The HIL chapter's rigs on their own: the finger rig is the production target (its traces are
+the target's run log, tick for tick), the test signals reach the target's reference exactly,
+the motor rig against the offline Appendix C run, the run options, the test signals and the
+one-difference device models."""
 
 import numpy as np
 import pytest
 
-from brahma.experiments import _control_appendix_c as appc
-from brahma.experiments._hil_device import DeviceSpec
-from brahma.experiments._hil_device_replica import one_difference_models
-from brahma.experiments._hil_finger import RunSpec, finger_setup, run_finger
-from brahma.experiments._hil_motor import run_motor_rig
-from brahma.experiments._hil_signals import test_signals as make_signals
+from brahma.experiments.control import appendix_c as appc
+from brahma.experiments.hil.device import DeviceSpec
+from brahma.experiments.hil.device_replica import one_difference_models
+from brahma.experiments.hil.finger import (
+    SCENARIO,
+    RunSpec,
+    finger_setup,
+    reference_schedule,
+    run_finger,
+)
+from brahma.experiments.hil.motor import run_motor_rig
+from brahma.experiments.hil.rig import rig_scenario
+from brahma.experiments.hil.signals import test_signals as make_signals
 from brahma.hil import device_model as dm
-from brahma.hil.scenario import Scenario, reference_value
 from brahma.hil.target import Target, TargetOptions
 from brahma.logs import read_signals
 from brahma.model.params import load_hand
@@ -22,27 +27,33 @@ from brahma.model.params import load_hand
 HAND = load_hand()
 
 
-class HalfSine:
-    """The target's half-wave sine reference, tabulated as the finger rig wants it."""
-
-    amplitude = np.array([0.1, 0.4, 0.5, 0.3])
-
-    def sampled(self, t):
-        return np.stack([reference_value("sine", self.amplitude, float(x), t0=0.1, period=2.0,
-                                         duty=0.5, omega=5.0) for x in t])
-
-
 def test_the_classical_finger_rig_is_the_project_target_tick_for_tick(tmp_path):
-    sc = Scenario(fingers="IV", reference="sine", amplitude=tuple(HalfSine.amplitude), t0=0.1,
-                  omega=5.0)
-    Target(sc, TargetOptions(realtime=False, log_path=tmp_path / "run.mcap",
-                             status_every_s=0)).run(duration_s=0.6)
+    """The run's traces (the target's taps) are what `brahma target` logs for that scenario."""
+    Target(rig_scenario(), TargetOptions(realtime=False, log_path=tmp_path / "run.mcap",
+                                         status_every_s=0)).run(duration_s=0.6)
     q = read_signals(tmp_path / "run.mcap")["joint_angle"]
-    setup = dataclasses.replace(finger_setup(HAND, make_signals()), signals=HalfSine())
-    run = run_finger(setup, RunSpec("classical", "synchronous", False), 0.6)
+    run = run_finger(finger_setup(HAND, None, rig_scenario()),
+                     RunSpec("classical", "synchronous", False), 0.6)
     assert q.values.shape == (600, 4) and np.ptp(q.values[:, 2]) > 0.3
     np.testing.assert_array_equal(run.trace.q[q.ticks], q.values)
     assert run.counts_lag.histogram == {0: 150}
+    assert run.trace.probe is None and run.reference_off == 0
+
+
+def test_the_test_signals_reach_the_targets_reference_sample_for_sample(tmp_path):
+    """The schedule plays the minimum-jerk moves exactly at every controller sample, and the
+    target's run log records them as its reference."""
+    signals = make_signals(0.5)
+    Target(SCENARIO, TargetOptions(realtime=False, log_path=tmp_path / "run.mcap",
+                                   status_every_s=0),
+           params_file=reference_schedule(signals, 1000)).run(duration_s=1.0)
+    ref = read_signals(tmp_path / "run.mcap")["reference"]
+    assert ref.ticks.tolist() == list(range(0, 1000, 4))
+    np.testing.assert_array_equal(ref.values, signals.sampled(ref.ticks * 1e-3))
+    assert np.ptp(ref.values[:, 1]) > 0.2
+    run = run_finger(finger_setup(HAND, signals), RunSpec("classical", "synchronous", False),
+                     1.0)
+    assert run.reference_off == 0
 
 
 def test_the_motor_rig_is_the_offline_appendix_c_loop_up_to_quantization():
@@ -107,7 +118,7 @@ def test_one_difference_models_differ_from_nominal_in_the_named_values_only():
 def test_the_classical_rig_in_lockstep_is_the_in_process_run_exactly():
     """`brahma run` (target and controller node as processes, --afap lockstep) against the
     chapter's in-process classical run for the same reference."""
-    from brahma.experiments._hil_rig import RIG_RUNS, baseline, compare, run_rig
+    from brahma.experiments.hil.rig import RIG_RUNS, baseline, compare, run_rig
 
     lockstep = next(r for r in RIG_RUNS if "--afap" in r.args)
     res = run_rig(lockstep, 0.6)

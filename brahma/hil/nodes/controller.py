@@ -4,9 +4,11 @@
 IP-Quadrature readings (SENSORS_IN) and the node answers with the IP220 codes (DAC_OUT) for
 the same tick, so on the link it cannot be told from dedicated control hardware.
 
-The controller is `brahma.blocks.servo_node.ServoNode`, the same object the target runs in process.
-The node steps once per sensor frame, in the link's receive thread (no thread hand-off on the
-path from counts to codes), with the parameters (K, reference.*, output.enable) the target
+The controller is the target's own controller blocks (`brahma.blocks.controller.
+controller_diagram`: the reference and the servo block over `ServoNode`, the counts of each
+frame through an inlet), the diagram the target runs in process. The node steps once per
+frame, in the link's receive thread (no thread hand-off on the path from counts to codes),
+with the parameters (K, reference.*, output.enable) the target
 relays: a change the target made at tick k is applied at the first frame of tick >= k processed
 after it arrived (`late` counts those that came after that frame). The reference is computed
 here, from those parameters, at the frame's time t = tick / base rate.
@@ -36,6 +38,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
+from brahma.blocks.controller import controller_diagram
 from brahma.blocks.servo_node import ServoNode, ServoNodeState
 from brahma.errors import ConfigError
 from brahma.hil.defaults import BASE_RATE_HZ
@@ -53,15 +56,14 @@ from brahma.hil.remote_controller import (
 )
 from brahma.hil.rig import Rig, load_rig
 from brahma.hil.rig_boards import ZERO_CODE
-from brahma.hil.scenario import reference_of, scenario_for
-from brahma.hil.target_params import default_values, param_specs
+from brahma.hil.scenario import scenario_for
+from brahma.hil.target_params import default_values
 from brahma.io.encoder import EncoderModel
 from brahma.logs import RunLogWriter
 from brahma.model.params import HandModel, load_hand
-from brahma.rt.params import ParameterError, ParamServer, ParamSpec, validate
+from brahma.rt.params import ParameterError, validate
 from brahma.rt.rtsetup import apply_node_rt, restore_thread
 from brahma.rt.signals import stop_on_signals
-from brahma.rt.taps import TapSet
 from brahma.rt.timing import now_ns
 from brahma.wire.faults import open_link
 from brahma.wire.link import Link
@@ -115,20 +117,21 @@ class ControllerConfig:
 class ControllerNode:
     """One controller node on the link (module docstring). `run` blocks until it ends."""
 
-    def __init__(self, servo: ServoNode, specs: dict[str, ParamSpec], initial: dict[str, Any],
-                 config: ControllerConfig, *, link: Link | None = None,
-                 log_path: Path | None = None, joint_names: tuple[str, ...] | None = None) -> None:
+    def __init__(self, servo: ServoNode, initial: dict[str, Any], config: ControllerConfig, *,
+                 link: Link | None = None, log_path: Path | None = None,
+                 joint_names: tuple[str, ...] | None = None) -> None:
         self.servo, self.config = servo, config
-        self.state: ServoNodeState = servo.create_state()
-        self.params = ParamServer()
-        for name, spec in specs.items():
-            self.params.declare(name, spec, initial[name])
-        self._k_version = self.params.version("K")
-        self.servo.set_gains(self.params.get("K"))
         m = servo.m
-        self.taps = TapSet()
-        for name in NODE_TAPS:
-            self.taps.add(name, () if name == "response_us" else (m,), capacity=8192)
+        names = joint_names or tuple(f"joint{i}" for i in range(m))
+        divisor = round(servo.Ts * config.base_rate_hz)
+        # the target's own controller blocks (reference + servo), the counts from each frame
+        self.diagram, self._inlet, self._ctrl = controller_diagram(
+            servo, names, divisor, config.base_rate_hz, initial)
+        self._task = self.diagram.task("controller")
+        self._codes = self.diagram.value(self._ctrl.output("dac_codes"))
+        self.params = self.diagram.params
+        self.taps = self.diagram.taps
+        self.taps.add("response_us", (), capacity=8192)
         self._tap = {n: self.taps[n] for n in NODE_TAPS}
         self._owns_link = link is None
         self.link = link or Link.open(config.node_id, rig=config.rig, listen=config.listen,
@@ -225,20 +228,10 @@ class ControllerNode:
             self._pending = [p for p in self._pending if p[0] > k]
             self.params.request_all({name: value for _, name, value in due})
         self.params.apply_pending(k)
-        snap = self.params.snapshot()
-        if snap.versions["K"] != self._k_version:
-            self.servo.set_gains(snap["K"])
-            self._k_version = snap.versions["K"]
-        t = k / self.config.base_rate_hz
-        ref = reference_of(snap, t)
-        enabled = bool(snap["output.enable"]) and not self._estop
-        codes = self.servo.step(self.state, counts, ref, enabled)
-        s = self.state
-        for name, value in (("reference", ref), ("measured_angle", s.theta),
-                            ("error", s.error), ("command", s.u), ("dac_code", codes),
-                            ("counts", counts)):
-            self._tap[name].write(k, t, value)
-        return codes
+        self._ctrl.hold = self._estop
+        self._inlet.put(counts)
+        self._task.step(k, k / self.config.base_rate_hz)
+        return self._codes
 
     # ---- the node's own thread
     def _report(self, severity: Severity, code: ControllerCode, text: str) -> None:
@@ -265,10 +258,15 @@ class ControllerNode:
                                  "emergency stop: servo held in reset, 0 V until RESET")
                 elif cmd == CommandCode.RESET:
                     self._estop = False
-                    self.servo.reset(self.state)
+                    self.servo.reset(self.state)  # the integrators cleared
                     self._report(Severity.INFO, ControllerCode.RESET,
                                  "reset: integrators cleared, following the commands again")
         return True
+
+    @property
+    def state(self) -> ServoNodeState:
+        """The servo's per-run state (integrators, the last sample's signals)."""
+        return self.diagram.state(self._ctrl).node
 
     def wait_ready(self, timeout_s: float) -> bool:
         """Whether a peer (the target) connected within `timeout_s`."""
@@ -402,8 +400,8 @@ def build(plan: ControllerPlan, rig: Rig, hand: HandModel, link: Link) -> Contro
                               base_rate_hz=sc.base_rate_hz,
                               target_timeout_s=plan.target_timeout_s,
                               idle_timeout_s=plan.idle_timeout_s)
-    return ControllerNode(servo, param_specs(m), default_values(sc, joints, K), config,
-                          link=link, log_path=plan.log, joint_names=joints)
+    return ControllerNode(servo, default_values(sc, joints, K), config, link=link,
+                          log_path=plan.log, joint_names=joints)
 
 
 def run(plan: ControllerPlan) -> int:

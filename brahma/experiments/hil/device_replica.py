@@ -19,9 +19,12 @@ from brahma.io.codes import IP_BIPOLAR_10V_12BIT
 
 
 def replica(model: dm.DeviceModel, reference: Callable[[float], float], n_samples: int,
-            Ts: float) -> tuple[np.ndarray, np.ndarray]:
-    """The Appendix C servo on the device model, one DAC code per sample (lockstep): returns
-    the position the servo used (rad, motor shaft) and its voltage, per sample."""
+            Ts: float, frame_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The Appendix C servo on the device model, as the lockstep node runs it: one DAC code per
+    controller sample Ts, sent as a frame every `frame_s` (each frame advances the model by
+    frame_s with the code held); returns the position the servo used (rad, motor shaft) and
+    its voltage, per sample."""
+    frames = round(Ts / frame_s)
     servo = AppendixCServo()
     st = servo.create_state()
     state = dm.initial_state(model)
@@ -31,8 +34,10 @@ def replica(model: dm.DeviceModel, reference: Callable[[float], float], n_sample
     for k in range(n_samples):
         out = servo.step(st, (dm.read_counts(model, state) - zero) * rad, reference(k * Ts))
         theta[k], u[k] = out.theta, out.u
-        dm.set_dac_code(model, state, int(IP_BIPOLAR_10V_12BIT.volts_to_code(out.u)))
-        dm.advance(model, state, Ts)
+        code = int(IP_BIPOLAR_10V_12BIT.volts_to_code(out.u))
+        for _ in range(frames):
+            dm.set_dac_code(model, state, code)
+            dm.advance(model, state, frame_s)
     return theta, u
 
 

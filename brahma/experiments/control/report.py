@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from brahma.experiments._control_setup import (
+from brahma.experiments.control.setup import (
     PULSE_PERIOD,
     SCENARIOS,
     STEP_UNCERTAIN,
@@ -70,7 +70,7 @@ def _setup(out: ExperimentOutput, setup: ControlSetup) -> None:
         "and friction) is in metrics.json as `peak_link_torque_Nmm`.\n\n"
         f"Step references (Eq. 4.17, rad): {m['step_eq_4_17_rad']}. The print is reversed and "
         f"two entries are **uncertain** ({unc}; printed '13,0' and '16,0'); they are kept in "
-        "`_control_setup.STEP_EQ_4_17`. The pulse period (1 s, 50 %) and amplitudes (Eq. 4.17) "
+        "`control.setup.STEP_EQ_4_17`. The pulse period (1 s, 50 %) and amplitudes (Eq. 4.17) "
         "and the half-wave sine amplitudes (Eq. 4.17) are not given by the thesis (project "
         "choices). 'grasp' is an extra, larger step chosen by the project because the Eq. 4.17 "
         "steps do not reach 10 V on this model (below).")

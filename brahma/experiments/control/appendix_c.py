@@ -21,8 +21,8 @@ import numpy as np
 from brahma.control.appendix_c import AppendixCServo, closed_loop_poles, reduced_motor
 from brahma.control.references import half_wave_sine, pulse
 from brahma.control.response import settling_time
-from brahma.experiments._control_metrics import best_shift_lag
-from brahma.experiments._control_setup import Reference
+from brahma.experiments.control.metrics import best_shift_lag
+from brahma.experiments.control.setup import Reference
 from brahma.model import actuators as act
 from brahma.model import plant as pl
 from brahma.model.params import HandModel
@@ -104,7 +104,7 @@ def run_finger(hand: HandModel, ref: np.ndarray, label: str) -> MotorRun:
 
 
 def run_metrics(run: MotorRun, reference) -> dict:
-    """RMS and max error, best-shift lag (`_control_metrics.best_shift_lag`), voltage,
+    """RMS and max error, best-shift lag (`control.metrics.best_shift_lag`), voltage,
     saturation (samples at the ±10 V clamp), peak motor torque; for the pulse also the 2 %
     settling time and overshoot after the first rising edge (t = 0)."""
     e = run.ref - run.theta

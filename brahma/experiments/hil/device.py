@@ -1,9 +1,10 @@
 """The "physical" motor of H2 and H4: a `brahma device` process on a free loopback port, reached
-through the DeviceDac / DeviceQuadrature boards over the Zenoh link, as the target reaches it.
+over the Zenoh link by the rig's board set, as the rig's target reaches its device nodes.
 
-    spec = DeviceSpec(mode="lockstep", period_s=0.004, load="inertia")
+    spec = DeviceSpec(mode="lockstep", period_s=0.001, load="inertia")
     with DeviceProcess(spec) as dev:
-        dev.dac.write(u, 0); dev.quad.read_counts(0)
+        boards = dev.board_set(n_joints=2, joint=1)    # a RigBoardSet: joint 1 on the device
+        ...                                            # run a diagram or a Target with it
     dev.summary                         # the node's JSON summary (counters, loop timing, link)
 
 `DeviceSpec.model()` builds the same device model in this process (same unit draw, same load),
@@ -17,19 +18,41 @@ import subprocess
 import sys
 import tempfile
 import uuid
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from brahma.hil import device_model as dm
-from brahma.hil.device_board import COMMAND_TOPIC, DeviceDac, DeviceQuadrature, sensors_topic
+from brahma.hil.device_board import COMMAND_TOPIC, sensors_topic
+from brahma.hil.rig_boards import RigBoardSet
+from brahma.io.encoder import EncoderModel
 from brahma.model.params import HandModel
+from brahma.rt import RtSettings
+from brahma.rt.rtsetup import apply_thread, restore_thread
 from brahma.wire.link import Link, free_local_port
 from brahma.wire.schema import Command, CommandCode, SensorsIn
 
 START_TIMEOUT_S = 30.0
 TARGET_NODE_ID = 1
+LINK_PRIORITY = 50  # SCHED_FIFO of the link's threads, the rig target's default
+
+
+@contextmanager
+def link_threads_priority(priority: int | None) -> Iterator[None]:
+    """The calling thread at SCHED_FIFO `priority` (None: as it is) while the link's threads
+    are made, which inherit it: as the rig's target opens its link, so that a real-time
+    executive's threads do not starve the receiving threads of the device's samples."""
+    if priority is None:
+        yield
+        return
+    _, restore = apply_thread(RtSettings.none(), priority)
+    try:
+        yield
+    finally:
+        restore_thread(restore)
 
 
 @dataclass(frozen=True)
@@ -62,42 +85,47 @@ class DeviceSpec:
 
 
 class DeviceProcess:
-    """A device node process and this side's link and boards (activated on enter)."""
+    """A device node process and this side's link (module docstring)."""
 
     def __init__(self, spec: DeviceSpec, sync_timeout_s: float = 1.0,
-                 stale_after: int = 500, record: int = 0) -> None:
-        """`record` > 0 keeps up to that many of the node's samples (`samples`). `stale_after`:
-        reads without a new sample before the stream counts as dead (default 500: 2 s of 4 ms
-        reads, so a node that the shared machine stalls for a while is not taken for dead)."""
+                 stale_after: int = 500, record: int = 0,
+                 link_priority: int | None = None) -> None:
+        """`record` > 0 keeps up to that many of the node's samples (`samples`). For the board
+        sets: `sync_timeout_s` (lockstep: how long a read waits for the reply to the last DAC
+        frame) and `stale_after` (reads without a new sample before the stream counts as dead;
+        default 500, so a node that the shared machine stalls for a while is not taken for
+        dead). `link_priority`: SCHED_FIFO of the link's threads (`link_threads_priority`)."""
         self.spec = spec
+        self.sync_timeout_s, self.stale_after = sync_timeout_s, stale_after
+        self.link_priority = link_priority
         self.rig = f"hil-{uuid.uuid4().hex[:8]}"  # a rig of its own: no crosstalk
         port = free_local_port()
-        self.link = Link.open(TARGET_NODE_ID, rig=self.rig, listen=[f"tcp/127.0.0.1:{port}"])
+        with link_threads_priority(link_priority):
+            self.link = Link.open(TARGET_NODE_ID, rig=self.rig,
+                                  listen=[f"tcp/127.0.0.1:{port}"])
+            self._record = (self.link.subscribe(sensors_topic(spec.channel), SensorsIn,
+                                                queue_size=record) if record > 0 else None)
         self._stderr = tempfile.TemporaryFile(mode="w+")
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "brahma.host.cli", "device", *spec.args(), "--connect",
              f"tcp/127.0.0.1:{port}", "--rig", self.rig, "--idle-timeout-s", "30"],
             stdout=subprocess.PIPE, stderr=self._stderr, text=True)
-        self._record = (self.link.subscribe(sensors_topic(spec.channel), SensorsIn,
-                                            queue_size=record) if record > 0 else None)
-        self.dac = DeviceDac(self.link)
-        self.quad = DeviceQuadrature(self.link, self.dac)
-        self.dac.configure()
-        self.quad.configure({"mode": spec.mode, "sync_timeout_s": sync_timeout_s,
-                             "stale_after": stale_after, "activate_timeout_s": START_TIMEOUT_S})
         self.summary: dict[str, Any] | None = None
 
     def __enter__(self) -> DeviceProcess:
-        try:
-            self.dac.activate()
-            self.quad.activate()
-        except BaseException:
-            self.close()
-            raise
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+    def board_set(self, n_joints: int, joint: int, encoder: EncoderModel) -> RigBoardSet:
+        """The rig's board set of `n_joints` channels with `joint` on this device (its channel,
+        its mode), as `brahma.hil.nodes.target` builds it; activated by its `bring_up`."""
+        with link_threads_priority(self.link_priority):  # its subscriptions' threads
+            return RigBoardSet(n_joints, encoder, link=self.link,
+                               devices={joint: self.spec.channel}, device_mode=self.spec.mode,
+                               stale_after=self.stale_after, activate_timeout_s=START_TIMEOUT_S,
+                               sync_timeout_s=self.sync_timeout_s)
 
     def samples(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The recorded samples so far (drained): the node's send stamps (ns, link clock), its
@@ -110,7 +138,8 @@ class DeviceProcess:
                 np.array([m.body.counts[0] for m in msgs], dtype=np.int64))
 
     def close(self) -> None:
-        """STOP the node, keep its summary, release the boards and the link."""
+        """STOP the node, keep its summary, close the link (a board set on it is shut down
+        first, by its run)."""
         out = None
         if self.proc.poll() is None:
             try:
@@ -121,8 +150,6 @@ class DeviceProcess:
                 self.proc.communicate()
         else:
             out = self.proc.stdout.read() if self.proc.stdout else None
-        for board in (self.quad, self.dac):
-            board.release()
         self.link.close()
         if out:
             self.summary = json.loads(out.strip().splitlines()[-1])

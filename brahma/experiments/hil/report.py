@@ -6,9 +6,10 @@ from __future__ import annotations
 
 from typing import Any
 
-from brahma.experiments._hil_h3h4 import (
+from brahma.experiments.hil.h3h4 import (
     BASELINE,
     NOMINAL_SYNC,
+    ONE_THREAD,
     SEPARATE,
     SYNC_REALTIME,
     SYNCHRONOUS,
@@ -47,22 +48,30 @@ def _f(v: Any, digits: int = 3) -> str:
 
 def intro(out: ExperimentOutput) -> None:
     out.text(
-        "What runs where. The *target* is `brahma.rt`'s executive in this process: the plant "
-        "task every 1 ms tick, the controller task every 4th tick (Ts = 4 ms, Appendix C), with "
-        "the simulated IP220 DAC (12 bit, ±10 V) and IP-Quadrature counters (2000 counts per "
-        "motor turn) between them, so the controller sees only counter readings and writes "
-        "only DAC codes. The *physical motor* is a `brahma device` node: a separate process "
+        "What runs where. Every rig here is a diagram of blocks (`brahma.blocks`) on "
+        "`brahma.rt`'s executive in this process: a plant task every 1 ms tick, a controller "
+        "task every 4th tick (Ts = 4 ms, Appendix C), with the simulated IP220 DAC (12 bit, "
+        "±10 V) and IP-Quadrature counters (2000 counts per motor turn) between them, so the "
+        "controller sees only counter readings and writes only DAC codes. H1/H2 wire the "
+        "motor and Appendix C servo blocks with the board blocks; H3/H4 run the production "
+        "target (`brahma.hil.target.Target`, what `brahma target` and the rig's target node "
+        "run). The *physical motor* is a `brahma device` node: a separate process "
         "that stands in for a Maxon RE 25 with gearhead and encoder (full armature, stick-slip "
         "friction, backlash, quantization, its own clock, a unit whose parameters differ from "
-        "the datasheet's), reached over the Zenoh link on a loopback port through the "
-        "DeviceDac / DeviceQuadrature boards. It is a simulation (its messages carry "
-        "FLAG_SIMULATED), not a motor: every \"physical\" result below is the device model's.\n\n"
-        "Two schedulings. *Synchronous*: one thread, fixed order (controller first at its "
-        "ticks, then the plant); a device in lockstep advances exactly one period per DAC frame "
-        "and answers each frame, so the run is deterministic and is run as fast as possible "
-        "(a real-time run gives the same numbers). *Separate tasks* (the thesis, §6): the "
-        "executive's multitask mode, a thread per task at its own rate (SCHED_FIFO, rate "
-        "monotonic), and a device that runs free on its own 1 ms clock.")
+        "the datasheet's), reached over the Zenoh link on a loopback port through the rig's "
+        "board set (`brahma.hil.rig_boards.RigBoardSet`: DeviceDac / DeviceQuadrature boards "
+        "behind the simulated channels) and, for H4, the rig's hybrid coupling "
+        "(`HybridCoupling`), wired as the rig's target node wires them. It is a simulation "
+        "(its messages carry FLAG_SIMULATED), not a motor: every \"physical\" result below is "
+        "the device model's.\n\n"
+        "Two schedulings. *Synchronous*: one thread, fixed order (the device read at the tick "
+        "boundary, the controller first at its ticks, then the plant); a device in lockstep "
+        "advances exactly one 1 ms period per DAC frame (one frame per plant tick) and answers "
+        "each frame, so the run is deterministic and is run as fast as possible (in real time "
+        "the rig's hybrid coupling holds the device's last reading on a late tick, which makes "
+        "a run depend on the clock: see below). *Separate tasks* (the thesis, §6): the executive's "
+        "multitask mode, a thread per task at its own rate (SCHED_FIFO, rate monotonic), and a "
+        "device that runs free on its own 1 ms clock.")
 
 
 def heading(out: ExperimentOutput, part: str) -> None:
@@ -179,7 +188,7 @@ def h3_h4(out: ExperimentOutput, m: dict[str, Any]) -> None:
               for label, r in runs.items() if r.get("repeats")}
     n_rep = max((len(v) for v in repeated.values()), default=0)
     if n_rep > 1:
-        notes.append("Each run whose values depend on the clock (real time, not lockstep) was "
+        notes.append("Each run whose values depend on the clock (every real-time run) was "
                      f"made {n_rep} times; the one with the median θ5 lag is the one shown and "
                      "analysed (θ5 lags of the repeats: "
                      + "; ".join(f"{label} " + ", ".join(f"{r['theta5_lag_ms']:+.2f}"
@@ -195,6 +204,10 @@ def h3_h4(out: ExperimentOutput, m: dict[str, Any]) -> None:
         notes.append("Disturbed real-time runs (a task woke up later than its own period at "
                      "the 99th percentile: the shared machine stalled it): "
                      + "; ".join(f"{k}: {v}" for k, v in bad.items()) + ".")
+    if m.get("failed_runs"):
+        notes.append("Runs that faulted at every attempt and are left out: " + "; ".join(
+            f"{label}: {why.splitlines()[0]}" for label, why in m["failed_runs"].items())
+            + ".")
     if notes:
         out.text(" ".join(notes))
     _lag_sources(out, runs)
@@ -207,24 +220,25 @@ def _lag_sources(out: ExperimentOutput, runs: dict[str, Any]) -> None:
         age = r.get("sample_age_at_read_ms") or {}
         rows.append([label, r["device_sample_read_lag_mean_ticks"], r["predicted_read_lag_ms"],
                      _f(age.get("mean")), r["predicted_read_lag_plus_age_ms"],
-                     _f(r.get("controller_read_latency_ms")), _f(r.get("dac_one_way_ms")),
+                     _f(r.get("read_after_tick_ms")), _f(r.get("dac_one_way_ms")),
                      _f(r["used_sample_delay_ms"]), _f(r["device_motion_lag_ms"]),
                      _f(r["used_sample_delay_plus_device_motion_lag_ms"]),
                      r["held_motor_angle_lag_ms"], r["theta5_lag_ms"]])
     out.text("### Where θ5's lag comes from\n\n"
-             "Per hybrid run, in ms unless marked: (1) the mean read lag of the device sample "
-             "the simulation used (Mailbox, 1 ms ticks) and (2) the lag it predicts; (3) the "
-             "age of the device's newest sample when the controller read it (its send stamp; "
-             "same host clock) and (4) the prediction with it; (5) how long after its tick the "
-             "controller read; (6) the DAC frame's one-way link delay to the device (which then "
-             "holds it until its next own tick, 0.5 ms on average); (7) the mean delay of the "
-             "sample the plant used behind the plant's own time, on the device's own clock "
-             "(its samples of tick k stand at origin + k ms); (8) the lag of the device's own "
-             "motion (every sample it sent, on its own clock) behind the classical run's θ5 "
-             "motor, and (9) = (7) + (8), the lag that predicts for the motor angle the "
-             "simulation held, (10) measured; (11) the measured θ5 joint lag. In lockstep, "
+             "Per hybrid run, in ms unless marked: (1) the mean age in 1 ms ticks of the "
+             "device reading the simulation used (the hybrid coupling reads the device at every "
+             "tick and holds the previous reading on a late tick) and (2) the lag it predicts; "
+             "(3) the age of the device's newest sample when the coupling read it (its send "
+             "stamp; same host clock) and (4) the prediction with it; (5) how long after its "
+             "tick the coupling read; (6) the DAC frame's one-way link delay to the device "
+             "(which then holds it until its next own tick, 0.5 ms on average); (7) the mean "
+             "delay of the sample the plant used behind the plant's own time, on the device's "
+             "own clock (its samples of tick k stand at origin + k ms); (8) the lag of the "
+             "device's own motion (every sample it sent, on its own clock) behind the classical "
+             "run's θ5 motor, and (9) = (7) + (8), the lag that predicts for the motor angle "
+             "the simulation held, (10) measured; (11) the measured θ5 joint lag. In lockstep, "
              "(7)-(9) hold by construction: the sample at tick k is the device's state at k.")
-    out.table(["run", "(1) read lag (ticks)", "(2) = (1) × 1 ms", "(3) sample age",
+    out.table(["run", "(1) reading age (ticks)", "(2) = (1) × 1 ms", "(3) sample age",
                "(4) = (2) + (3)", "(5) read after tick", "(6) DAC link", "(7) used delay",
                "(8) device motion lag", "(9) = (7) + (8)", "(10) held motor lag",
                "(11) θ5 lag"], rows)
@@ -241,59 +255,60 @@ def _lag_sources(out: ExperimentOutput, runs: dict[str, Any]) -> None:
                  "shift that the cross-correlation finds in the moving parts of the signals.")
     sep, syn = runs[SEPARATE], runs[SYNCHRONOUS]
     text = [
-        f"Synchronous scheduling: the simulation used the device's sample of its own tick at "
-        f"every tick (read lag histogram {syn['device_sample_read_lag_ticks']}); the device "
-        f"waited for each frame (round trip p50 {syn['round_trip_ms']['p50']:.2f} ms, p99 "
-        f"{syn['round_trip_ms']['p99']:.2f} ms, which costs wall time, not simulated time), "
-        f"so θ5 lags by only {syn['theta5_lag_ms']:.3g} ms, "
+        f"Synchronous scheduling: {_ages(syn['device_sample_read_lag_ticks'])} (the "
+        f"device's state at that tick); each read waited "
+        f"for the device's reply to the frame of the tick before (p50 "
+        f"{syn['reply_wait_ms']['p50']:.2f} ms, p99 {syn['reply_wait_ms']['p99']:.2f} ms, "
+        f"which costs wall time, not simulated time), so θ5 lags by only "
+        f"{syn['theta5_lag_ms']:.3g} ms, "
         + ("within" if abs(syn["theta5_lag_ms"]) <= 4.0 else "outside")
         + " one controller period (4 ms); what remains is the device's differing parameters"
         + (f" (with the nominal unit: {runs[NOMINAL_SYNC]['theta5_lag_ms']:.3g} ms)."
            if NOMINAL_SYNC in runs else ".")
         + (_realtime_sentence(runs[SYNC_REALTIME]) if SYNC_REALTIME in runs else "")]
-    hist = sep["device_sample_read_lag_ticks"]
     age = sep["sample_age_at_read_ms"]["mean"]
     pred, pred_age = sep["predicted_read_lag_ms"], sep["predicted_read_lag_plus_age_ms"]
     meas = sep["theta5_lag_ms"]
-    closer = "the read lag alone" if abs(meas - pred) <= abs(meas - pred_age) else \
-        "the read lag plus the sample age"
+    closer = "the reading's age alone" if abs(meas - pred) <= abs(meas - pred_age) else \
+        "the reading's age plus the sample's age"
     text.append(
-        f"Separate tasks: the controller task reads the device's count at its 4 ms ticks and "
-        f"the plant task, every 1 ms, uses the controller's last reading: a sample and hold. "
-        f"The simulation's sample was 0-3 ticks old by the hold, more when the plant thread "
-        f"ran before the controller's (histogram {hist}; mean "
-        f"{sep['device_sample_read_lag_mean_ticks']:.2f} ticks, predicting {pred:.2f} ms), and "
-        f"the count was already {age:.2f} ms old when read (the device's own 1 ms clock phase, "
-        f"the link and the receiving thread), predicting {pred_age:.2f} ms with it. Measured: "
-        f"θ5 lags by {meas:.2f} ms, closer to {closer}.")
+        f"Separate tasks: the rig's hybrid coupling reads the device's newest count at every "
+        f"1 ms tick, in the plant thread, before the plant steps, and the controller's thread "
+        f"counts θ5 with whichever reading is the newest when it runs. There is no sample and "
+        f"hold of a control task's encoder read (the thesis's structure): the reading was "
+        f"{sep['device_sample_read_lag_mean_ticks']:.2f} ticks old on average "
+        f"({_ages(sep['device_sample_read_lag_ticks'])}), predicting {pred:.2f} ms, and the "
+        f"count was already "
+        f"{age:.2f} ms old when read (the device's own 1 ms clock phase, the link and the "
+        f"receiving thread), predicting {pred_age:.2f} ms with it. Measured: θ5 lags by "
+        f"{meas:.2f} ms, closer to {closer}.")
     if sep.get("device_motion_lag_ms") is not None:
         text.append(
             "Why the sample's age does not show: the servo closes its θ5 loop on the same count "
-            "the simulation then holds, so it drives the device's real motion ahead of that "
+            "the simulation holds, so it drives the device's real motion ahead of that "
             f"count - the device's own motion is {sep['device_motion_lag_ms']:+.2f} ms against "
             "the classical motor, by its samples' own tick times - while the sample the "
             f"simulation used was {sep['used_sample_delay_ms']:.2f} ms behind the plant's time; "
             f"together {sep['used_sample_delay_plus_device_motion_lag_ms']:+.2f} ms, against "
             f"the measured {sep['held_motor_angle_lag_ms']:+.2f} ms of the held motor angle "
-            f"and {meas:+.2f} ms of the joint. What the controller does not see - the hold "
-            "after its read, and which thread ran first - is what the joint lags by.")
+            f"and {meas:+.2f} ms of the joint.")
     if sep.get("dac_one_way_ms") is not None:
         frames_sep = (sep.get("device_node") or {}).get("frames")
         frames_syn = (syn.get("device_node") or {}).get("frames")
         text.append(
-            "The DAC side: in the synchronous scheduling the plant task re-sends the held θ5 "
-            f"code every tick ({frames_syn} frames), so the device's voltage is the simulated "
-            "motors' sample and hold exactly; in separate tasks the controller sends one frame "
-            f"per sample ({frames_sep} frames), which reached the device after "
-            f"{sep['dac_one_way_ms']:.2f} ms on average and then waited for the device's next "
-            f"own tick ({sep['dac_hold_in_device_ms']:.1f} ms on average). That delay is inside "
-            "the θ5 servo loop, like the sample's age: the servo sees both in the count and "
-            "corrects for them, and what is left of them is in the device's own motion lag "
+            "The DAC side: in the synchronous scheduling the board set sends the DAC image "
+            f"with every plant tick ({frames_syn} frames), so the device's voltage is the "
+            "simulated motors' sample and hold exactly; in separate tasks the board set sends "
+            f"one frame per controller write ({frames_sep} frames), which reached the device "
+            f"after {sep['dac_one_way_ms']:.2f} ms on average and then waited for the device's "
+            f"next own tick ({sep['dac_hold_in_device_ms']:.1f} ms on average). That delay is "
+            "inside the θ5 servo loop, like the sample's age: the servo sees both in the count "
+            "and corrects for them, and what is left of them is in the device's own motion lag "
             "(8).")
-    one = runs.get("hybrid, encoder read in the control task, one thread")
+    one = runs.get(ONE_THREAD)
     race = runs.get("classical, separate tasks")
     coupling = (
-        f"In the one-thread run (the control task's read and hold, without the race) θ5 lags "
+        f"In the one-thread run (a free device, without the thread race) θ5 lags "
         f"by {one['lag_ms']['theta5']:+.2f} ms and the others by at most "
         f"{max(abs(one['lag_ms'][j]) for j in ('theta3', 'theta4', 'theta6')):.3f} ms; the "
         "coupling of θ5 into its neighbours shows in the RMS differences: θ4 "
@@ -313,6 +328,14 @@ def _lag_sources(out: ExperimentOutput, runs: dict[str, Any]) -> None:
            + ", ".join(f"{race['lag_ms'][j]:+.2f}" for j in race["lag_ms"]) + " ms). "
            if race else ". ")
         + coupling)
+    off_ref = {label: r["reference_samples_off"] for label, r in runs.items()
+               if r.get("reference_samples_off")}
+    if off_ref:
+        text.append("The test signals are played through the target's parameter schedule, "
+                    "each controller sample's value set 2 ticks early; in separate tasks a "
+                    "controller step that ran that far from the plant thread's tick took its "
+                    "neighbour's value instead: " + "; ".join(
+                        f"{label}: {k} of the samples" for label, k in off_ref.items()) + ".")
     out.text("\n\n".join(text))
 
 
@@ -367,6 +390,16 @@ def rig(out: ExperimentOutput, m: dict[str, Any]) -> None:
                      f"{x['compared_ticks']} ticks logged before it ended): {x['outcome']}")
 
 
+def _ages(hist: dict[Any, int]) -> str:
+    """The ages (ticks) of the readings the plant used, in words."""
+    h = {int(k): v for k, v in hist.items()}
+    fresh = 100.0 * h.get(0, 0) / max(1, sum(h.values()))
+    held = [k for k, v in h.items() if k > 0 and v]
+    return (f"{fresh:.1f} % of the ticks used the reading of their own tick"
+            + (f", the others one held over late ticks, up to {max(held)} ticks old" if held
+               else ""))
+
+
 def _ahead_percent(run: dict[str, Any]) -> float:
     """Share of controller samples that read the plant's state of the next tick (lag -1)."""
     hist = {int(k): v for k, v in run["counts_read_lag_ticks"].items()}
@@ -375,12 +408,16 @@ def _ahead_percent(run: dict[str, Any]) -> float:
 
 def _realtime_sentence(r: dict[str, Any]) -> str:
     t = r["timing"]
+    diff = r["max_abs_difference_to_as_fast_as_possible_rad"]
     return (f" Run in real time instead, the synchronous scheduling overran "
             f"{t['<tick>']['overruns']} of {t['<tick>']['activations']} ticks (the lockstep "
-            f"round trip is about a tick long) and caught up, and its joint angles differ from "
-            f"the as-fast-as-possible run's by "
-            f"{r['max_abs_difference_to_as_fast_as_possible_rad']:.3g} rad: the lockstep "
-            "scheduling does not depend on the clock.")
+            f"round trip is about a tick long) and caught up; on {r['held_readings']} late "
+            "ticks the rig's hybrid coupling held the device's previous reading (it does so "
+            "for any device, `HybridCoupling`), and its joint angles differ from the "
+            f"as-fast-as-possible run's by {diff:.3g} rad"
+            + (": the lockstep scheduling did not depend on the clock." if diff == 0 else
+               ": with the rig's coupling a real-time lockstep run depends on the clock "
+               "through its late ticks."))
 
 
 def thesis(out: ExperimentOutput, metrics: dict[str, Any]) -> None:
@@ -404,9 +441,10 @@ def thesis(out: ExperimentOutput, metrics: dict[str, Any]) -> None:
          f"{l6['separate_tasks']:+.2f} ms; synchronous: θ5 {l5['synchronous']:+.3f}, θ4 "
          f"{l4['synchronous']:+.3f}, θ3 {l3['synchronous']:+.3f}, θ6 {l6['synchronous']:+.3f} "
          "ms"],
-        ["cause", THESIS["cause"], "the read lag of the device sample in the simulation "
-         "(sample and hold of the control task's encoder read, and the thread race); removed "
-         "by the synchronous scheduling (lockstep device, one thread)"],
+        ["cause", THESIS["cause"], "the age of the device sample in the simulation (the rig's "
+         "hybrid coupling reads the device at every plant tick: the link, the device's clock "
+         "phase and late ticks) and the thread race; removed by the synchronous scheduling "
+         "(lockstep device, one thread)"],
     ]
     out.text("## The thesis's statements beside this reproduction")
     out.table(["", "thesis", "here"], rows)
@@ -421,9 +459,12 @@ def limits(out: ExperimentOutput) -> None:
         "- The target is a Python executive on a shared 2-core machine without a real-time "
         "kernel; the separate-task numbers (thread race, sample ages) change from run to run "
         "and are reported, not asserted. The synchronous numbers do not: the lockstep runs "
-        "are deterministic.\n"
+        "as fast as possible are deterministic.\n"
         "- The thesis gives neither its test signals (Fig. 5.22) nor numbers for its lags; the "
         "comparison is with its qualitative statements only.\n"
+        "- The H3/H4 test signals are played through the target's parameter schedule (the "
+        "target's reference kinds have no minimum-jerk move), one amplitude change per "
+        "controller sample.\n"
         "- The main H3/H4 runs keep the controller in the target process (the thesis's target "
         "ran plant and controller on one board too). The rig runs (`brahma run`) put it on its "
         "own node (and, hybrid, θ5's device) but play the target's half-wave sine, not the test "

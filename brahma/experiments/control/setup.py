@@ -2,7 +2,8 @@
 
 The model (§4): fingers III, IV and V (12 joints, 24 states, 12 voltage inputs), rigid
 coupling, reduced armature, hand vertical; linearized at rest at θ = 0 (`linearize`). The gains
-come from eigenstructure assignment on the augmented system (Eq. 4.5, 4.12-4.15).
+are the target's design (`brahma.control.design.design_gain`: eigenstructure assignment on the
+augmented system, Eq. 4.5, 4.12-4.15) for this model.
 """
 
 from __future__ import annotations
@@ -14,14 +15,15 @@ from types import MappingProxyType
 import numpy as np
 
 from brahma.control.augmented import AugmentedSystem, augment_model
-from brahma.control.eigenstructure import EigenstructureDesign, assign_eigenstructure
-from brahma.control.eigsets import THESIS_EIGENVALUE_SETS, parse_eigenvalues
+from brahma.control.design import GainDesign, design_gain
+from brahma.control.eigsets import THESIS_EIGENVALUE_SETS
 from brahma.control.linearize import Linearization, linearize
 from brahma.control.references import half_wave_sine, pulse, step
 from brahma.model import plant as pl
 from brahma.model.params import HandModel, load_hand
 
 FINGERS = ("III", "IV", "V")
+FINGER_SELECTION = ",".join(FINGERS)
 POSTURE = "vertical"
 U_MAX = 10.0  # V, §4.7
 NMM = 1e3  # N*m -> N*mm
@@ -127,23 +129,36 @@ class ControlSetup:
     plant_sat: pl.PlantModel  # saturate=True (±10 V inside the plant as well)
     lin: Linearization
     aug: AugmentedSystem
-    designs: MappingProxyType  # eigenvalue-set name -> EigenstructureDesign
+    designs: MappingProxyType  # eigenvalue-set name -> GainDesign
     z0: MappingProxyType  # set name -> integrator preload holding u0 at rest (K2 z0 = u0)
 
     @property
     def joint_names(self) -> tuple[str, ...]:
         return self.plant.joint_names
 
-    def design(self, name: str) -> EigenstructureDesign:
+    def design(self, name: str) -> GainDesign:
         return self.designs[name]
+
+    def eigenvalue_error(self, name: str) -> float:
+        """max |λ(A' + B'K) − λ requested| (rad/s) of a design on Eq. 4.8's closed loop: that K
+        assigns the set (Eq. 4.12-4.15), checked from K alone."""
+        d = self.designs[name]
+        got = np.sort_complex(np.linalg.eigvals(self.aug.A + self.aug.B @ d.K))
+        return float(np.max(np.abs(got - np.sort_complex(d.eigenvalues))))
 
     def joint_label(self, i: int) -> str:
         finger, joint = self.joint_names[i].split("_")
         return f"{finger} θ{joint[-1]}"
 
 
+def design(hand: HandModel, eigenvalues: str) -> GainDesign:
+    """The servo gain of the §4 model for an eigenvalue set (a thesis set name or the
+    `brahma.control.eigsets` syntax)."""
+    return design_gain(hand, FINGER_SELECTION, eigenvalues, POSTURE)
+
+
 def build_setup(hand: HandModel | None = None) -> ControlSetup:
-    """Build the §4 model and the four eigenstructure designs."""
+    """Build the §4 model and the designs of the four eigenvalue sets."""
     hand = hand or load_hand()
     kwargs = dict(coupling="rigid", armature="reduced", posture=POSTURE)
     plant = pl.build_plant(hand, FINGERS, saturate=False, **kwargs)
@@ -153,7 +168,7 @@ def build_setup(hand: HandModel | None = None) -> ControlSetup:
     designs, z0 = {}, {}
     n = lin.model.n
     for name in THESIS_EIGENVALUE_SETS:
-        d = assign_eigenstructure(aug.A, aug.B, parse_eigenvalues(name))
+        d = design(hand, name)
         designs[name] = d
         z0[name] = np.linalg.solve(d.K[:, n:], lin.u0)
     return ControlSetup(hand, plant, plant_sat, lin, aug, MappingProxyType(designs),

@@ -1,4 +1,5 @@
-"""Helpers shared by the HIL chapter's parts: progress lines and the timing table as JSON."""
+"""Helpers shared by the HIL chapter's parts: progress lines, the timing table as JSON, and a
+tapped signal as a time series."""
 
 from __future__ import annotations
 
@@ -6,7 +7,9 @@ import sys
 import time
 from typing import Any
 
-from brahma.rt import RunResult
+import numpy as np
+
+from brahma.rt import RunResult, TapSet
 
 
 def progress(msg: str) -> None:
@@ -37,3 +40,14 @@ def slug(label: str) -> str:
     """A file-name form of a run's label."""
     return "".join(c if c.isalnum() else "_" for c in label).strip("_").replace("__", "_")
 
+
+
+def tap_series(taps: TapSet, name: str, divisor: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(t, values) of a tap written every `divisor`-th tick, one row per activation in ticks
+    0..n-1 (NaN where it has none; the taps must hold the whole run)."""
+    r = taps[name].read_since(0)
+    keep = r.ticks < n
+    rows = -(-n // divisor)
+    t, v = np.full(rows, np.nan), np.full((rows, r.values.shape[1]), np.nan)
+    t[r.ticks[keep] // divisor], v[r.ticks[keep] // divisor] = r.times[keep], r.values[keep]
+    return t, v

@@ -14,12 +14,12 @@ from typing import Any
 
 import numpy as np
 
-from brahma.experiments import _control_appendix_c as appc
-from brahma.experiments import _hil_plots as plots
-from brahma.experiments._hil_common import progress, timing
-from brahma.experiments._hil_device import DeviceSpec
-from brahma.experiments._hil_device_replica import one_difference_models, replica
-from brahma.experiments._hil_motor import DIVISOR, MotorRun, run_motor_rig
+from brahma.experiments.control import appendix_c as appc
+from brahma.experiments.hil import plots
+from brahma.experiments.hil.common import progress, timing
+from brahma.experiments.hil.device import DeviceSpec
+from brahma.experiments.hil.device_replica import one_difference_models, replica
+from brahma.experiments.hil.motor import H, MotorRun, run_motor_rig
 from brahma.experiments.output import ExperimentOutput
 from brahma.hil import device_model as dm
 from brahma.hil.phase_lag import cross_correlation_lag, rms
@@ -91,8 +91,7 @@ def h1(out: ExperimentOutput, hand: HandModel, cfg: MotorConfig) -> dict[str, An
 
 
 def h2(out: ExperimentOutput, hand: HandModel, cfg: MotorConfig) -> dict[str, Any]:
-    spec = DeviceSpec(mode="lockstep", period_s=DIVISOR / 1000.0, load="inertia",
-                      seed=cfg.device_seed)
+    spec = DeviceSpec(mode="lockstep", period_s=H, load="inertia", seed=cfg.device_seed)
     actual, _ = spec.model(hand)
     nominal, _ = dm.build_named("nominal", tolerance=False, load=spec.load,
                                 load_inertia=spec.load_inertia, hand=hand)
@@ -112,7 +111,7 @@ def h2(out: ExperimentOutput, hand: HandModel, cfg: MotorConfig) -> dict[str, An
         run = run_motor_rig(hand, ref, cfg.window_s, name, device=spec, realtime=cfg.realtime)
         c = run.controller
         sim, phys = c.theta[:, 0], c.theta[:, 1]
-        rep_theta, _ = replica(actual, ref, c.t.size, TS)
+        rep_theta, _ = replica(actual, ref, c.t.size, TS, spec.period_s)
         lag = cross_correlation_lag(sim, phys, TS, max_lag_s=MAX_LAG_S)
         s = run.device_summary or {}
         metrics[name] = {
@@ -129,7 +128,7 @@ def h2(out: ExperimentOutput, hand: HandModel, cfg: MotorConfig) -> dict[str, An
             "timing": timing(run.run)}
         attribution[name] = {}
         for label, model in one_difference_models(actual, nominal).items():
-            th, _ = replica(model, ref, c.t.size, TS)
+            th, _ = replica(model, ref, c.t.size, TS, spec.period_s)
             attribution[name][label] = {
                 "rms_difference_rad": rms(th - sim),
                 "lag_ms": cross_correlation_lag(sim, th, TS, max_lag_s=MAX_LAG_S).lag_ms}

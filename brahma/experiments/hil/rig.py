@@ -19,21 +19,29 @@ import subprocess
 import sys
 import tempfile
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from brahma.errors import ConfigError
-from brahma.experiments import _hil_plots as plots
-from brahma.experiments._hil_common import progress, slug
-from brahma.experiments._hil_finger import BASE_HZ, FINGER, H, RunSpec, finger_setup, run_finger
-from brahma.experiments._hil_signals import JOINTS
+from brahma.experiments.hil import plots
+from brahma.experiments.hil.common import progress, slug
+from brahma.experiments.hil.finger import (
+    BASE_HZ,
+    FINGER,
+    SCENARIO,
+    H,
+    RunSpec,
+    finger_setup,
+    run_finger,
+)
+from brahma.experiments.hil.signals import JOINTS
 from brahma.experiments.output import ExperimentOutput
 from brahma.hil.phase_lag import cross_correlation_lag
 from brahma.hil.rig import RIGS_DIR, parse_rig
-from brahma.hil.scenario import reference_value
+from brahma.hil.scenario import Scenario, reference_value
 from brahma.logs import read_log
 from brahma.model.params import HandModel
 
@@ -42,14 +50,11 @@ RIG_REFERENCE = {"kind": "sine", "amplitude": AMPLITUDE, "t0": 0.1, "omega": 5.0
 RUN_TIMEOUT_S = 180.0
 
 
-class RigReference:
-    """The target's half-wave sine reference (`RIG_REFERENCE`), tabulated for the finger rig."""
-
-    def sampled(self, t: np.ndarray) -> np.ndarray:
-        r = RIG_REFERENCE
-        amp = np.array(r["amplitude"])
-        return np.stack([reference_value("sine", amp, float(x), t0=r["t0"], period=2.0,
-                                         duty=0.5, omega=r["omega"]) for x in t])
+def rig_scenario() -> Scenario:
+    """The finger rig's target scenario with `RIG_REFERENCE` (what the rig's target plays)."""
+    r = RIG_REFERENCE
+    return replace(SCENARIO, reference=r["kind"], amplitude=r["amplitude"], t0=r["t0"],
+                   omega=r["omega"])
 
 
 @dataclass(frozen=True)
@@ -123,13 +128,19 @@ def run_rig(run: RigRun, duration_s: float) -> dict[str, Any]:
 
 
 def baseline(hand: HandModel, duration_s: float) -> np.ndarray:
-    """The in-process classical run, synchronous scheduling, for the rig's reference."""
-    setup = finger_setup(hand, RigReference())
+    """The in-process classical run (the target, synchronous scheduling), for the rig's
+    reference."""
+    setup = finger_setup(hand, None, rig_scenario())
     return run_finger(setup, RunSpec("in process", "synchronous", False), duration_s).trace.q
 
 
 def reference_grid(duration_s: float) -> np.ndarray:
-    return RigReference().sampled(np.arange(round(duration_s * BASE_HZ)) * H)
+    """`RIG_REFERENCE` at the plant's ticks."""
+    r, sc = RIG_REFERENCE, rig_scenario()
+    amp = np.array(r["amplitude"])
+    return np.stack([reference_value(r["kind"], amp, float(x), t0=sc.t0, period=sc.period,
+                                     duty=sc.duty, omega=sc.omega)
+                     for x in np.arange(round(duration_s * BASE_HZ)) * H])
 
 
 def compare(q: np.ndarray, base: np.ndarray) -> dict[str, Any]:

@@ -8,8 +8,8 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from brahma.experiments._hil_finger import FingerRun
-from brahma.experiments._hil_motor import MotorRun
+from brahma.experiments.hil.finger import FingerRun
+from brahma.experiments.hil.motor import MotorRun
 
 U_MAX = 10.0
 JOINT_LABELS = ("θ3", "θ4", "θ5", "θ6")
@@ -176,31 +176,31 @@ def compare_figure(base: FingerRun, runs: Sequence[FingerRun], lags: Mapping[str
 
 
 def lag_sources_figure(runs: Sequence[FingerRun], breakdown: Mapping[str, Mapping]):
-    """Where the lag comes from (hybrid runs): the read lag of the device sample the simulation
-    used (ticks), the device sample's age at the controller's read, and per run the measured
-    theta5 lag against the predictions and the device's own motion lag."""
+    """Where the lag comes from (hybrid runs): how old (in ticks) the device reading the
+    simulation used was, the device sample's age at the hybrid coupling's read, and per run the
+    measured theta5 lag against the predictions and the device's own motion lag."""
     plt = _plt()
     fig, ax = plt.subplots(1, 3, figsize=(17, 4.8), layout="constrained",
                            gridspec_kw={"width_ratios": [1, 1, 1.4]})
     width = 0.8 / max(1, len(runs))
     for i, run in enumerate(runs):
-        hist = run.device_lag.histogram if run.device_lag else {}
-        keys = np.array(sorted(k for k in hist if -2 <= k <= 8))
-        if keys.size:
-            frac = np.array([hist[k] for k in keys]) / sum(hist.values())
-            ax[0].bar(keys + (i - (len(runs) - 1) / 2) * width, frac, width=width,
-                      label=run.spec.label)
-        age = run.trace.device_age_s
-        age = age[np.isfinite(age)]
+        probe = run.trace.probe
+        if probe is None:
+            continue
+        keys, counts = np.unique(probe.read_lag_ticks(), return_counts=True)
+        sel = keys <= 8
+        ax[0].bar(keys[sel] + (i - (len(runs) - 1) / 2) * width, counts[sel] / counts.sum(),
+                  width=width, label=run.spec.label)
+        age = probe.sample_ages_s()
         if age.size:
             ax[1].hist(age * 1e3, bins=np.linspace(0, 4, 41), histtype="step", lw=1.4,
                        density=True, label=run.spec.label)
-    ax[0].set_xlabel("plant tick − tick of the device sample it used (1 tick = 1 ms)")
+    ax[0].set_xlabel("plant tick − tick of the device reading it used (1 tick = 1 ms)")
     ax[0].legend(fontsize=7)
-    _finish(ax[0], "fraction of plant ticks", "read lag of the device's θ5 sample (Mailbox)")
+    _finish(ax[0], "fraction of plant ticks", "age of the θ5 reading the plant holds (ticks)")
     ax[1].set_xlabel("ms")
     ax[1].legend(fontsize=7)
-    _finish(ax[1], "density", "age of the device's newest sample at the controller's read")
+    _finish(ax[1], "density", "age of the device's newest sample at the coupling's read")
     names = list(breakdown)
     y = np.arange(len(names))
     bars = (("theta5_lag_ms", "measured θ5 lag"),

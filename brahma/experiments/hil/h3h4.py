@@ -1,6 +1,6 @@
 """H3 (classical HIL of one finger, Fig. 5.21-5.23) and H4 (hybrid: theta5's actuator on a device
 node, Fig. 5.24-5.27): the runs, the phase lags by cross-correlation, and the measurements of
-where the lag comes from (`_hil_finger` describes the two schedulings).
+where the lag comes from (`finger` describes the rig and the two schedulings).
 
 Every lag is of a run's response behind the classical HIL's in the synchronous scheduling (the
 deterministic baseline), per joint, on the plant's 1 kHz grid.
@@ -13,12 +13,11 @@ from typing import Any
 
 import numpy as np
 
-from brahma.experiments import _hil_plots as plots
-from brahma.experiments._hil_common import progress, slug, timing
-from brahma.experiments._hil_device import DeviceSpec
-from brahma.experiments._hil_finger import (
+from brahma.experiments.hil import plots
+from brahma.experiments.hil.common import progress, slug, timing
+from brahma.experiments.hil.device import DeviceSpec
+from brahma.experiments.hil.finger import (
     BASE_HZ,
-    DIVISOR,
     FingerRun,
     FingerSetup,
     H,
@@ -27,7 +26,7 @@ from brahma.experiments._hil_finger import (
     finger_setup,
     run_finger,
 )
-from brahma.experiments._hil_signals import JOINTS, test_signals
+from brahma.experiments.hil.signals import JOINTS, test_signals
 from brahma.experiments.output import ExperimentOutput
 from brahma.hil.phase_lag import cross_correlation_lag, rms
 from brahma.model.params import HandModel
@@ -38,6 +37,8 @@ SEPARATE = "hybrid, separate tasks"
 SYNCHRONOUS = "hybrid, synchronous"
 NOMINAL_SYNC = "hybrid (nominal unit), synchronous"
 SYNC_REALTIME = "hybrid, synchronous, real time"
+ONE_THREAD = "hybrid, free device, one thread"
+ESSENTIAL = (BASELINE, SYNCHRONOUS, SEPARATE)  # the chapter's comparison needs these runs
 
 
 @dataclass(frozen=True)
@@ -62,8 +63,7 @@ def run_specs(cfg: FingerConfig) -> list[RunSpec]:
     if cfg.extra_runs:
         specs += [RunSpec(SYNC_REALTIME, "synchronous", True,
                           dev("lockstep")),
-                  RunSpec("hybrid, encoder read in the control task, one thread",
-                          "synchronous", True, dev("free")),
+                  RunSpec(ONE_THREAD, "synchronous", True, dev("free")),
                   RunSpec(NOMINAL_SYNC, "synchronous", False,
                           dev("lockstep", "nominal")),
                   RunSpec("hybrid (nominal unit), separate tasks", "multitask", True,
@@ -114,41 +114,45 @@ def analyse(run: FingerRun, base: FingerRun, j5: int, ref: np.ndarray) -> dict[s
         "rms_tracking_error_rad": {JOINTS[j]: rms(ref[:, j] - tr.q[:, j]) for j in range(m)},
         "max_abs_voltage_V": float(np.nanmax(np.abs(tr.u))),
         "counts_read_lag_ticks": run.counts_lag.histogram if run.counts_lag else {},
+        "reference_samples_off": run.reference_off,
         "disturbed": disturbed(run), "timing": timing(run.run)}
-    if run.spec.device is None:
+    probe = tr.probe
+    if run.spec.device is None or probe is None:
         return out
-    lag = run.device_lag
-    assert lag is not None
-    held = lag_ms(tb.theta_m[:, j5], tr.theta_m[:, j5])
-    out |= {"theta5_lag_ms": out["lag_ms"]["theta5"], "held_motor_angle_lag_ms": held,
-            "device_sample_read_lag_ticks": lag.histogram,
-            "device_sample_read_lag_mean_ticks": lag.mean_ticks,
-            "predicted_read_lag_ms": lag.mean_ticks * H * 1e3, "lockstep_mismatches":
-                run.mismatches}
+    read_lag = probe.read_lag_ticks()
+    keys, counts = np.unique(read_lag, return_counts=True)
+    mean_lag = float(np.mean(read_lag))
+    motor_lag = lag_ms(tb.theta_m[:, j5], tr.theta_m[:, j5])  # of the reading the plant holds
+    out |= {"theta5_lag_ms": out["lag_ms"]["theta5"], "held_motor_angle_lag_ms": motor_lag,
+            "device_sample_read_lag_ticks": dict(zip(keys.tolist(), counts.tolist(),
+                                                     strict=True)),
+            "device_sample_read_lag_mean_ticks": mean_lag,
+            "predicted_read_lag_ms": mean_lag * H * 1e3,
+            "held_readings": int(np.sum(probe.held)),
+            "lockstep_mismatches": probe.mismatches() if run.spec.lockstep else None}
     s = run.device_summary or {}
     out["device_node"] = {k: s.get(k) for k in ("ticks", "frames", "replies", "watchdog_trips")}
     out["device_node"]["loop"] = s.get("loop")
+    wait = (probe.read_ns - probe.start_ns) * 1e-9
     if run.spec.lockstep:
-        rt = run.round_trip_s
-        # in lockstep the sample held at tick k is the device's state at k: by construction
-        out |= {"device_motion_lag_ms": held, "used_sample_delay_ms": out["predicted_read_lag_ms"],
-                "used_sample_delay_plus_device_motion_lag_ms": held,
+        # in lockstep the sample read at tick k is the device's state at k: by construction
+        out |= {"device_motion_lag_ms": motor_lag,
+                "used_sample_delay_ms": out["predicted_read_lag_ms"],
+                "used_sample_delay_plus_device_motion_lag_ms": motor_lag,
                 "predicted_read_lag_plus_age_ms": out["predicted_read_lag_ms"],
-                "round_trip_ms": {"p50": float(np.percentile(rt, 50) * 1e3),
-                                  "p99": float(np.percentile(rt, 99) * 1e3)}}
+                "reply_wait_ms": {"p50": float(np.percentile(wait, 50) * 1e3),
+                                  "p99": float(np.percentile(wait, 99) * 1e3)}}
         return out
     n = tr.t.size
-    age = tr.device_age_s[np.isfinite(tr.device_age_s)]
-    k = np.arange(tr.read_ns.size)
-    ok = tr.read_ns > 0
-    latency = (tr.read_ns[ok] - (run.origin_ns + k[ok] * DIVISOR * round(H * 1e9))) * 1e-9
+    tick_ns = round(H * 1e9)
+    release = run.origin_ns + np.arange(n) * tick_ns
+    age = probe.sample_ages_s()
     motion = device_motion(run, n)
     motion_lag = None if motion is None else lag_ms(tb.theta_m[:, j5], motion)
     clock = device_clock(run)
-    used = tr.device_own_tick >= 0
+    used = probe.own_tick >= 0
     delay_ms = None if clock is None else float(np.mean(
-        run.origin_ns + np.arange(n)[used] * round(H * 1e9)
-        - (clock[0] + tr.device_own_tick[used] * clock[1])) * 1e-6)
+        release[used] - (clock[0] + probe.own_tick[used] * clock[1])) * 1e-6)
     dac = ((s.get("link") or {}).get("received") or {}).get("dac") or {}
     one_way = (((dac.get("streams") or {}).get("1") or {}).get("latency") or {}).get("mean_s")
     out |= {
@@ -156,7 +160,7 @@ def analyse(run: FingerRun, base: FingerRun, j5: int, ref: np.ndarray) -> dict[s
         "sample_age_at_read_ms": {"mean": float(np.mean(age) * 1e3),
                                   "p50": float(np.percentile(age, 50) * 1e3),
                                   "p99": float(np.percentile(age, 99) * 1e3)},
-        "controller_read_latency_ms": float(np.mean(latency) * 1e3),
+        "read_after_tick_ms": float(np.mean((probe.start_ns - release) * 1e-9) * 1e3),
         "used_sample_delay_ms": delay_ms,
         "used_sample_delay_plus_device_motion_lag_ms":
             None if delay_ms is None or motion_lag is None else delay_ms + motion_lag,
@@ -174,20 +178,27 @@ def h3_h4(out: ExperimentOutput, hand: HandModel, cfg: FingerConfig) -> dict[str
     ref = setup.signals.sampled(t)
     runs: dict[str, FingerRun] = {}
     repeats: dict[str, list[dict[str, Any]]] = {}
+    failed: dict[str, str] = {}
     for spec in run_specs(cfg):
         progress(f"H3/H4 {spec.label}: {spec.executive} executive, "
                  f"{'real time' if spec.realtime else 'as fast as possible'}"
                  + ("" if spec.device is None else f", device {spec.device.mode} "
                     f"({spec.device.unit})"))
-        if spec.realtime and not spec.lockstep:
-            runs[spec.label], repeats[spec.label] = _median_repeat(setup, spec, cfg,
-                                                                   runs[BASELINE])
-        else:
+        if not spec.realtime:
             runs[spec.label] = run_finger(setup, spec, cfg.window_s)
+        else:  # clock-dependent (with the rig's coupling, a lockstep device too)
+            try:
+                runs[spec.label], repeats[spec.label] = _median_repeat(setup, spec, cfg,
+                                                                       runs[BASELINE])
+            except RunFaultError as e:
+                if spec.label in ESSENTIAL:
+                    raise
+                failed[spec.label] = str(e)
+                continue
         _write_csv(out, runs[spec.label], ref)
     base = runs[BASELINE]
     results = {label: analyse(run, base, j5, ref) for label, run in runs.items()}
-    if SYNC_REALTIME in runs:  # deterministic: the real-time run must be the same run
+    if SYNC_REALTIME in runs:  # lockstep: the same run, unless late ticks changed it
         results[SYNC_REALTIME]["max_abs_difference_to_as_fast_as_possible_rad"] = float(
             np.max(np.abs(runs[SYNC_REALTIME].trace.q - runs[SYNCHRONOUS].trace.q)))
     for label, summary in repeats.items():
@@ -195,7 +206,7 @@ def h3_h4(out: ExperimentOutput, hand: HandModel, cfg: FingerConfig) -> dict[str
     _figures(out, setup, runs, results, t, ref, cfg)
     return {"finger": "IV", "physical_joint": "IV_theta5", "window_s": cfg.window_s,
             "eigenvalues": "nominal {-40, -50, -60} x 4", "coupling": "flexible",
-            "gain_cond_V": setup.design.cond_V, "runs": results,
+            "gain_cond_V": setup.design.cond_V, "runs": results, "failed_runs": failed,
             "signals": {JOINTS[j]: [{"amplitude_rad": mv.amplitude, "start_s": mv.start,
                                      "rise_s": mv.rise, "hold_s": mv.hold} for mv in ms]
                         for j, ms in enumerate(setup.signals.moves)}}
@@ -212,7 +223,11 @@ def _median_repeat(setup: FingerSetup, spec: RunSpec, cfg: FingerConfig, base: F
     faults: list[str] = []
     while len(reps) < cfg.repeats and len(faults) <= 2:
         try:
-            reps.append(run_finger(setup, spec, cfg.window_s))
+            run = run_finger(setup, spec, cfg.window_s)
+            if spec.device is not None and np.ptp(run.trace.theta_m[:, j5]) == 0.0:
+                raise RunFaultError(f"{spec.label}: the device's angle never changed: no "
+                                    "device reading moved the plant (a stalled device link)")
+            reps.append(run)
         except RunFaultError as e:
             faults.append(str(e).splitlines()[0])
             progress(f"H3/H4 {spec.label}: fault, made again ({faults[-1]})")
@@ -229,10 +244,10 @@ def _median_repeat(setup: FingerSetup, spec: RunSpec, cfg: FingerConfig, base: F
 
 def disturbed(run: FingerRun) -> str | None:
     """Why a real-time run's timing was far from its schedule, or None: a task's wake-up
-    latency p99 above its own period (the machine stalled it). Not for lockstep runs: their
-    values do not depend on the clock (a lockstep run slower than real time just falls
-    behind)."""
-    if not run.run.realtime or run.spec.lockstep:
+    latency p99 above its own period (the machine stalled it). Lockstep runs too: the rig's
+    hybrid coupling holds the device's previous reading on a late tick, so their values
+    depend on the clock as well."""
+    if not run.run.realtime:
         return None
     why = []
     for r in run.run.reports():
@@ -251,7 +266,8 @@ def _write_csv(out: ExperimentOutput, run: FingerRun, ref: np.ndarray) -> None:
         cols[f"q_{name}_rad"] = tr.q[:, j]
     for j, name in enumerate(JOINTS):
         cols[f"motor_{name}_rad"] = tr.theta_m[:, j]
-    cols["device_sample_tick"] = tr.device_tick
+    cols["device_sample_tick"] = (np.full(tr.t.size, -1) if tr.probe is None
+                                  else tr.probe.own_tick)
     label = slug(run.spec.label)
     out.csv(f"h34_{label}", cols)
     out.csv(f"h34_{label}_controller",
@@ -290,6 +306,6 @@ def _figures(out: ExperimentOutput, setup: FingerSetup, runs: dict[str, FingerRu
                                                                 and r.spec.realtime)]
     breakdown = {r.spec.label: results[r.spec.label] for r in with_device}
     out.figure(plots.lag_sources_figure(with_device, breakdown), "h4_lag_sources",
-               "Where θ5's lag comes from: the read lag of the device sample the simulation "
-               "uses (Mailbox, ticks), the age of the device's sample at the controller's "
-               "read, and the measured lag against the predicted ones")
+               "Where θ5's lag comes from: how many ticks old the reading the simulation uses "
+               "is (held over late ticks), the age of the device's sample at the hybrid "
+               "coupling's read, and the measured lag against the predicted ones")

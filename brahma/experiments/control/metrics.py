@@ -5,7 +5,7 @@ Definitions (also written into metrics.json):
   edge, band 2 % of the step, target the reference itself; the scenario's value is the worst
   joint (and, for the pulse, the worst edge).
 - overshoot: largest excursion beyond the target, as a fraction of the step, worst joint.
-- peak torque: max |drive torque η ε τm| (N·mm), worst joint (see `_control_sim`).
+- peak torque: max |drive torque η ε τm| (N·mm), worst joint (see `control.sim`).
 - saturation fraction: the fraction of samples in which at least one commanded |u_i| > 10 V
   (the unsaturated command K1 x + K2 z; with the limit on, the time spent clipped).
 - sine lag: the shift τ that minimizes the RMS of y(t) − θ_ref(t − τ) over the run (best-shift
@@ -21,8 +21,8 @@ import numpy as np
 from scipy.optimize import brentq
 
 from brahma.control.response import settling_time
-from brahma.experiments._control_setup import NMM, U_MAX, Reference, Scenario
-from brahma.experiments._control_sim import ClosedLoopRun
+from brahma.experiments.control.setup import NMM, U_MAX, Reference, Scenario
+from brahma.experiments.control.sim import ClosedLoopRun
 
 DEFINITIONS = {
     "settling_s": "2 % settling time after the reference edge, worst joint (pulse: worst edge)",

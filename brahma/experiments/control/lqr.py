@@ -14,11 +14,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from brahma.control.eigenstructure import assign_eigenstructure
-from brahma.control.eigsets import parse_eigenvalues
 from brahma.control.lqr import design_lqr
 from brahma.control.response import control_energy, linear_response, settling_time
-from brahma.experiments._control_setup import STEP_EQ_4_17, ControlSetup
+from brahma.experiments.control.setup import STEP_EQ_4_17, ControlSetup, design
 
 HORIZON = 2.5  # s
 DT = 5e-4  # s
@@ -52,6 +50,6 @@ def eig_family(setup: ControlSetup, starts: Sequence[float]) -> list[dict]:
     out = []
     for a in starts:
         text = f"-{a:g}x12,-{a + 10:g}x12,-{a + 20:g}x12"
-        d = assign_eigenstructure(setup.aug.A, setup.aug.B, parse_eigenvalues(text))
+        d = design(setup.hand, text)
         out.append({"eigenvalues": text, "a": float(a), **score(setup, d.K)})
     return out

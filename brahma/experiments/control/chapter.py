@@ -1,4 +1,5 @@
-"""Chapter 4 (§4.3-4.7, Fig. 4.3-4.23) and the Appendix C servo run (Fig. 5.9-5.10).
+"""The chapter's sections and `run`: Chapter 4 (§4.3-4.7, Fig. 4.3-4.23) and the Appendix C
+servo run (Fig. 5.9-5.10).
 
 The multivariable servo (Eq. 4.4-4.8) with K from eigenstructure assignment (Eq. 4.12-4.15) on
 the 3-finger model (III, IV, V; rigid coupling, reduced armature, hand vertical), run:
@@ -9,7 +10,7 @@ the 3-finger model (III, IV, V; rigid coupling, reduced armature, hand vertical)
 Voltage limit off (as the thesis designed and simulated), then on (±10 V, with and without
 the servo's anti-windup). Then: the fastest minimum-jerk move within ±10 V
 (`brahma.control.trajectory_limits`), the Appendix C single-motor servo, and LQR designs on
-the same model. The scenario table is `_control_setup.SCENARIOS`.
+the same model. The scenario table is `control.setup.SCENARIOS`.
 """
 
 from __future__ import annotations
@@ -23,10 +24,9 @@ from scipy.optimize import brentq
 
 from brahma.control.eigsets import THESIS_EIGENVALUE_SETS
 from brahma.control.trajectory_limits import fastest_duration, move_reference, peak_voltage
-from brahma.experiments import _control_appendix_c as appc
-from brahma.experiments import _control_lqr as lqr
-from brahma.experiments import _control_plots as plots
-from brahma.experiments._control_metrics import (
+from brahma.experiments.control import appendix_c as appc
+from brahma.experiments.control import lqr, plots
+from brahma.experiments.control.metrics import (
     DEFINITIONS,
     agreement,
     band_for_settling,
@@ -36,8 +36,8 @@ from brahma.experiments._control_metrics import (
     scenario_metrics,
     window_settling,
 )
-from brahma.experiments._control_report import write_report
-from brahma.experiments._control_setup import (
+from brahma.experiments.control.report import write_report
+from brahma.experiments.control.setup import (
     GRASP,
     NMM,
     SCENARIOS,
@@ -49,7 +49,7 @@ from brahma.experiments._control_setup import (
     Reference,
     build_setup,
 )
-from brahma.experiments._control_sim import (
+from brahma.experiments.control.sim import (
     ClosedLoopRun,
     simulate_bdf,
     simulate_discrete,
@@ -346,7 +346,8 @@ def run(out: ExperimentOutput) -> None:
         "step_uncertain_joints": [setup.joint_names[i] for i in STEP_UNCERTAIN],
         "eigenvalue_sets": dict(THESIS_EIGENVALUE_SETS),
         "cond_V": {k: d.cond_V for k, d in setup.designs.items()},
-        "design_residual": {k: d.residual for k, d in setup.designs.items()},
+        "closed_loop_eigenvalue_error_rad_s": {k: setup.eigenvalue_error(k)
+                                               for k in setup.designs},
         "dt_s": DT, "discrete_Ts_s": TS,
         "torque": "drive torque eta*eps*tau_m at the joint (motor torque through the gearhead)",
     }

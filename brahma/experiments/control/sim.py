@@ -21,7 +21,7 @@ import numpy as np
 from brahma.control.response import linear_response
 from brahma.control.servo import AntiWindup, ServoController
 from brahma.errors import ConfigError
-from brahma.experiments._control_setup import ControlSetup, Reference
+from brahma.experiments.control.setup import ControlSetup, Reference
 from brahma.model import actuators as act
 from brahma.model import plant as pl
 from brahma.sim.integrators import make_integrator

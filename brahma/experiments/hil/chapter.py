@@ -17,12 +17,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from brahma.experiments import _hil_report as rep
-from brahma.experiments._hil_common import progress
-from brahma.experiments._hil_finger import DIVISOR, H
-from brahma.experiments._hil_h1h2 import MotorConfig, h1, h2
-from brahma.experiments._hil_h3h4 import SEPARATE, SYNCHRONOUS, FingerConfig, h3_h4
-from brahma.experiments._hil_rig import rig_section
+from brahma.experiments.hil import report as rep
+from brahma.experiments.hil.common import progress
+from brahma.experiments.hil.finger import DIVISOR, H
+from brahma.experiments.hil.h1h2 import MotorConfig, h1, h2
+from brahma.experiments.hil.h3h4 import SEPARATE, SYNCHRONOUS, FingerConfig, h3_h4
+from brahma.experiments.hil.rig import rig_section
 from brahma.experiments.output import ExperimentOutput
 from brahma.model.params import load_hand
 

@@ -6,8 +6,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from brahma.experiments._control_setup import NMM, U_MAX, ControlSetup, Scenario
-from brahma.experiments._control_sim import ClosedLoopRun
+from brahma.experiments.control.setup import NMM, U_MAX, ControlSetup, Scenario
+from brahma.experiments.control.sim import ClosedLoopRun
 
 
 def _plt():
