@@ -26,14 +26,17 @@ CONTROLLER_TAPS = ("reference", "measured_angle", "error", "command", "dac_code"
 
 def add_controller(b: DiagramBuilder, counts: PortRef, controller: Block,
                    joint_names: tuple[str, ...], divisor: int, initial: Mapping[str, Any], *,
-                   task: str = "controller") -> Block:
-    """Add `controller` (named "controller") and a reference block to `task`, wire the counts
-    and theta_ref into it and tap the CONTROLLER_TAPS; returns the controller block."""
+                   task: str = "controller", reference: Block | None = None) -> Block:
+    """Add `controller` (named "controller") and a reference block to `task` (default the
+    tunable `ReferenceBlock`; `reference`: another whose first output is theta_ref, e.g. a
+    `SourceBlock` of test signals), wire the counts and theta_ref into it and tap the
+    CONTROLLER_TAPS; returns the controller block."""
     b.add(controller, task)
-    ref = b.add(ReferenceBlock(joint_names, divisor, initial), task)
+    ref = b.add(reference or ReferenceBlock(joint_names, divisor, initial), task)
+    theta_ref = ref.output(ref.outputs[0].name)
     b.connect(counts, controller.input("counts"))
-    b.connect(ref.output("theta_ref"), controller.input("theta_ref"))
-    for name, port in zip(CONTROLLER_TAPS, (ref.output("theta_ref"),
+    b.connect(theta_ref, controller.input("theta_ref"))
+    for name, port in zip(CONTROLLER_TAPS, (theta_ref,
                                             *(controller.output(p) for p in (
                                                 "measured_angle", "error", "command",
                                                 "dac_codes")), counts), strict=True):

@@ -9,11 +9,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from brahma.control.augmented import augment_model
-from brahma.control.eigenstructure import assign_eigenstructure
+from brahma.control.augmented import AugmentedSystem
 from brahma.control.eigsets import THESIS_EIGENVALUE_SETS, parse_eigenvalues
 from brahma.control.linear_model import LinearModel
 from brahma.control.linearize import linearize
+from brahma.control.servo_design import servo_gain
 from brahma.errors import ConfigError
 from brahma.model.params import HandModel
 from brahma.model.plant import PlantModel, build_plant
@@ -28,8 +28,10 @@ class GainDesign:
     E: np.ndarray
     eigenvalues: np.ndarray
     cond_V: float
+    residual: float  # of the assignment, EigenstructureDesign.residual
     linear: LinearModel
     plant: PlantModel
+    augmented: AugmentedSystem
 
 
 def eigenvalue_set(text: str, m: int) -> np.ndarray:
@@ -57,8 +59,6 @@ def design_gain(hand: HandModel, fingers: str, eigenvalues: str = "nominal",
     L = plant.layout
     if (L.q, L.v) != (slice(0, L.nj), slice(L.nj, 2 * L.nj)) or lin.n != 2 * L.nj:
         raise AssertionError("the design model's state must be [joint angles; joint rates]")
-    aug = augment_model(lin)
-    lam = eigenvalue_set(eigenvalues, L.nj)
-    design = assign_eigenstructure(aug.A, aug.B, lam)
+    aug, design = servo_gain(lin, eigenvalue_set(eigenvalues, L.nj))
     return GainDesign(K=design.K, E=lin.E, eigenvalues=design.eigenvalues, cond_V=design.cond_V,
-                      linear=lin, plant=plant)
+                      residual=design.residual, linear=lin, plant=plant, augmented=aug)

@@ -235,8 +235,9 @@ class HybridCoupling:
 
     def __call__(self, tick: int) -> None:
         # a late tick (catching up) holds the last reading: a device on its own clock cannot
-        # have sent a sample for it, and a read without one counts towards the stale limit
-        if self._read_once and self.lateness(tick):
+        # have sent a sample for it, and a read without one counts towards the stale limit;
+        # a lockstep device answered this tick's frame, late or not
+        if self._read_once and not self.boards.lockstep and self.lateness(tick):
             theta = self.last_angles
         else:
             theta = self.boards.read_devices() * self.rad_per_count

@@ -204,12 +204,15 @@ class Target:
                  *, hand: HandModel | None = None, params_file: ParamsFile | None = None,
                  out: TextIO | None = None, boards: BoardSet | None = None,
                  controller: Callable[[Target], Block] | None = None,
+                 reference: Callable[[Target], Block] | None = None,
                  task_wrapper: Callable[[Target, Task, int], Task] | None = None) -> None:
         """`boards` replaces the simulated board set (same `BoardSet` interface, e.g. some
         channels on device nodes); `controller(target)` builds the block that stands in for
         the local servo (the same ports: counts and theta_ref in; dac_codes, measured_angle,
         error, command out), e.g. the rig's `remote_controller.RemoteController`; a block with
-        `writes_outputs` True latches the DAC itself. `task_wrapper(target, task, divisor)`
+        `writes_outputs` True latches the DAC itself. `reference(target)` builds the block in
+        place of the tunable reference generator (its first output is theta_ref, rad; the
+        reference.* parameters are then not the target's). `task_wrapper(target, task, divisor)`
         stands in for each task in the executive (keeping its name), e.g. live timing and the
         E-stop gate of `brahma.hil.external.target_control`."""
         self.scenario = sc = scenario or Scenario()
@@ -236,7 +239,9 @@ class Target:
         ctrl = controller(self) if controller is not None else \
             ServoBlock(self.servo, j, D, initial["K"], enable=initial["output.enable"],
                        name="controller")
-        self.controller = add_controller(b, counters.output("counts"), ctrl, j, D, initial)
+        self.controller = add_controller(
+            b, counters.output("counts"), ctrl, j, D, initial,
+            reference=None if reference is None else reference(self))
         if not getattr(ctrl, "writes_outputs", False):
             dac = b.add(DacWrite(self.boards, j, D), "controller")
             b.connect(ctrl.output("dac_codes"), dac.input("codes"))

@@ -31,10 +31,10 @@ from typing import Any
 
 import numpy as np
 
-from brahma.control.augmented import augment_model
-from brahma.control.eigenstructure import EigenstructureDesign, assign_eigenstructure
+from brahma.control.eigenstructure import EigenstructureDesign
 from brahma.control.eigsets import parse_eigenvalues
 from brahma.control.linear_model import LinearModel, load_linear_model
+from brahma.control.servo_design import servo_gain
 from brahma.errors import BrahmaError, ConfigError
 from brahma.hil.external.protocol import (
     Ack,
@@ -313,8 +313,7 @@ class ExternalModeClient:
                 raise ConfigError(f"eigenvalues: {e}") from None
         else:
             lam = np.asarray(eigs, dtype=complex)
-        aug = augment_model(lm)
-        design = assign_eigenstructure(aug.A, aug.B, lam)
+        _, design = servo_gain(lm, lam)
         info = self.param(param)
         if tuple(design.K.shape) != info.shape:
             raise ConfigError(f"the model gives K of shape {design.K.shape}, the target's "

@@ -13,8 +13,8 @@ from brahma.experiments.hil.finger import (
     SCENARIO,
     RunSpec,
     finger_setup,
-    reference_schedule,
     run_finger,
+    signal_reference,
 )
 from brahma.experiments.hil.motor import run_motor_rig
 from brahma.experiments.hil.rig import rig_scenario
@@ -41,12 +41,12 @@ def test_the_classical_finger_rig_is_the_project_target_tick_for_tick(tmp_path):
 
 
 def test_the_test_signals_reach_the_targets_reference_sample_for_sample(tmp_path):
-    """The schedule plays the minimum-jerk moves exactly at every controller sample, and the
-    target's run log records them as its reference."""
+    """The target's reference block plays the minimum-jerk moves exactly at every controller
+    sample, and the target's run log records them as its reference."""
     signals = make_signals(0.5)
     Target(SCENARIO, TargetOptions(realtime=False, log_path=tmp_path / "run.mcap",
                                    status_every_s=0),
-           params_file=reference_schedule(signals, 1000)).run(duration_s=1.0)
+           reference=signal_reference(signals, 1000)).run(duration_s=1.0)
     ref = read_signals(tmp_path / "run.mcap")["reference"]
     assert ref.ticks.tolist() == list(range(0, 1000, 4))
     np.testing.assert_array_equal(ref.values, signals.sampled(ref.ticks * 1e-3))

@@ -33,11 +33,10 @@ import numpy as np
 from scipy.linalg import expm
 
 from brahma.control.appendix_c import reduced_motor
-from brahma.control.augmented import augment_model
-from brahma.control.eigenstructure import assign_eigenstructure
 from brahma.control.linear_model import LinearModel, make_linear_model, save_linear_model
 from brahma.control.references import half_wave_sine, pulse
 from brahma.control.servo import ServoController
+from brahma.control.servo_design import servo_gain
 from brahma.hil.defaults import BASE_RATE_HZ, CONTROLLER_DIVISOR  # 250 Hz, Ts = 4 ms
 from brahma.hil.external.protocol import RunReport
 from brahma.hil.external.server import DEFAULT_PORT, ExternalModeServer, RunControlError
@@ -75,8 +74,7 @@ def motor_model(p: MotorParams = MotorParams()) -> LinearModel:
 
 
 def default_gain(model: LinearModel) -> np.ndarray:
-    aug = augment_model(model)
-    return np.array(assign_eigenstructure(aug.A, aug.B, np.array(DEFAULT_EIGS)).K)
+    return np.array(servo_gain(model, np.array(DEFAULT_EIGS))[1].K)
 
 
 def declare_params(params: ParamServer, K0: np.ndarray) -> None:

@@ -10,9 +10,8 @@ the plant's theta5 motor state from the device's encoder (its angle, and its rat
 last 4 ticks); the coupling torque Kc (theta_m/eta - theta_c) + Bc (...) then moves the
 simulated joint. The controller's theta5 count is that same reading.
 
-The test signals (`signals.TestSignals`, minimum-jerk moves) are not among the target's
-reference kinds: they are played as the reference a step from t0 = 0 whose amplitude changes
-at every controller sample (the target's parameter schedule, `reference_schedule`).
+The test signals (`signals.TestSignals`, minimum-jerk moves) are not among the tunable
+reference's kinds: the target's reference block is a source of them (`signal_reference`).
 
 Where the device is read, and so how old the simulation's sample is, is the scheduling:
 - "synchronous" (device in lockstep): one thread; at tick k the coupling reads the device's
@@ -30,12 +29,15 @@ Where the device is read, and so how old the simulation's sample is, is the sche
 from __future__ import annotations
 
 import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
 
+from brahma.blocks.block import Block
+from brahma.blocks.source import SourceBlock
 from brahma.control.design import GainDesign, design_gain
 from brahma.errors import BrahmaError
 from brahma.experiments.hil.common import tap_series
@@ -44,7 +46,6 @@ from brahma.experiments.hil.probe import DeviceProbe
 from brahma.hil.rig_boards import HybridCoupling
 from brahma.hil.scenario import Scenario
 from brahma.hil.target import Target, TargetOptions, TargetResult
-from brahma.hil.target_params import ParamsFile
 from brahma.hil.watchdog import TickLateness
 from brahma.io.encoder import EncoderModel
 from brahma.model.params import HandModel
@@ -57,7 +58,6 @@ FINGER = "IV"
 PHYSICAL = "IV_theta5"
 JOINT_NAMES = tuple(f"{FINGER}_theta{k}" for k in range(3, 7))
 EXECUTIVE_MODES = ("synchronous", "multitask")
-SCHEDULE_LEAD = 2  # ticks before its controller tick a reference sample takes effect
 # the target's scenario for finger IV: the flexible coupling, the thesis's nominal design
 SCENARIO = Scenario(fingers=FINGER, coupling="flexible", armature="reduced",
                     base_rate_hz=BASE_HZ, controller_divisor=DIVISOR)
@@ -169,17 +169,18 @@ class FingerRun:
         return self.run.trace.origin_ns
 
 
-def reference_schedule(signals: References, n: int) -> ParamsFile:
-    """The references as the target's parameters: a step from t0 = 0 whose amplitude is the
-    signals' value at each controller sample, set `SCHEDULE_LEAD` ticks before its controller
-    tick (after the previous sample's; in separate tasks the controller's thread may run a
-    tick before or after the plant's thread, which applies the parameter changes)."""
-    ticks = np.arange(0, n, DIVISOR)
-    ref = signals.sampled(ticks * H)
-    return ParamsFile(
-        initial={"reference.kind": "step", "reference.t0": 0.0, "reference.amplitude": ref[0]},
-        schedule=tuple(((k - SCHEDULE_LEAD) * H, {"reference.amplitude": r})
-                       for k, r in zip(ticks[1:].tolist(), ref[1:], strict=True)))
+def signal_reference(signals: References, n: int) -> Callable[[Target], Block]:
+    """The test signals as the target's reference block for a run of n ticks: theta_ref at each
+    controller sample, sampled once before the run (`sampled` costs milliseconds; the block
+    reads its row), computed in the controller task, so separate tasks cannot race it."""
+    table = signals.sampled(np.arange(0, n + DIVISOR, DIVISOR) * H)
+    last = len(table) - 1
+
+    def make(target: Target) -> Block:
+        return SourceBlock("reference", target.joint_names, "rad", DIVISOR,
+                           lambda t: table[min(round(t / (DIVISOR * H)), last)],
+                           doc="the H3/H4 test signals (minimum-jerk moves)")
+    return make
 
 
 def finger_trace(target: Target, n: int, probe: DeviceProbe | None) -> FingerTrace:
@@ -197,7 +198,7 @@ def run_finger(setup: FingerSetup, spec: RunSpec, duration_s: float,
                rt: RtSettings | None = None) -> FingerRun:
     """One H3 (classical) or H4 (hybrid) run (module docstring)."""
     n = round(duration_s * BASE_HZ)
-    params = None if setup.signals is None else reference_schedule(setup.signals, n)
+    reference = None if setup.signals is None else signal_reference(setup.signals, n)
     with tempfile.TemporaryDirectory(prefix="brahma-hil-") as tmp:
         # the trace (a few steps) gives tick 0's release time
         opt = TargetOptions(mode=spec.executive, realtime=spec.realtime, rt=rt or RtSettings(),
@@ -205,14 +206,14 @@ def run_finger(setup: FingerSetup, spec: RunSpec, duration_s: float,
                             tap_capacity=n + 16, trace_path=Path(tmp) / "trace.json",
                             trace_steps=16)
         if spec.device is None:
-            target = Target(setup.scenario, opt, hand=setup.hand, params_file=params)
+            target = Target(setup.scenario, opt, hand=setup.hand, reference=reference)
             result = _run(target, spec, duration_s)
             return _finger_run(setup, spec, target, result, n, None)
         record = 0 if spec.lockstep else 4 * n
         link_priority = None if opt.rt.fifo_priority is None else LINK_PRIORITY
         with DeviceProcess(spec.device, record=record, link_priority=link_priority) as dev:
             boards = dev.board_set(len(setup.joints), setup.physical_index, setup.encoder)
-            target = Target(setup.scenario, opt, hand=setup.hand, params_file=params,
+            target = Target(setup.scenario, opt, hand=setup.hand, reference=reference,
                             boards=boards)
             lateness = TickLateness(H, spec.realtime)  # as the rig's target node wires them
             coupling = HybridCoupling(boards, target.plant, target.plant_state, H,

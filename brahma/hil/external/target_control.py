@@ -47,7 +47,7 @@ from brahma.hil.defaults import TOKEN_ENV
 from brahma.hil.external.protocol import RunReport
 from brahma.hil.external.server import ExternalModeServer, RunControlError, check_loopback
 from brahma.hil.external.timing import TimedTask
-from brahma.hil.target import CONTROLLER_TAPS, PLANT_TAPS, Target, TargetResult
+from brahma.hil.target import Target, TargetResult
 from brahma.logs import LogError
 from brahma.rt import RunStatus, Tap, Task
 from brahma.wire.link import LinkConfig
@@ -128,10 +128,9 @@ class TargetControl:
 
     def signal_rates(self) -> dict[str, float]:
         """Sample rate (Hz) of every tap, for the signal listing."""
-        sc = self._target().scenario
-        ctrl = sc.base_rate_hz / sc.controller_divisor
-        return (dict.fromkeys(PLANT_TAPS, sc.base_rate_hz)
-                | dict.fromkeys((*CONTROLLER_TAPS, HOLD_TAP), ctrl))
+        target = self._target()
+        sc = target.scenario
+        return target.diagram.tap_rates() | {HOLD_TAP: sc.base_rate_hz / sc.controller_divisor}
 
     def run(self, duration_s: float | None = None) -> TargetResult:
         """`Target.run`; marks the run begun and ended for the run control."""

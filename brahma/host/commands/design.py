@@ -69,28 +69,29 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from brahma.control.augmented import augment_model, closed_loop
-    from brahma.control.eigenstructure import assign_eigenstructure, match_eigenvalues
+    from brahma.control.eigenstructure import match_eigenvalues
     from brahma.control.eigsets import parse_eigenvalues
     from brahma.control.linear_model import load_linear_model
     from brahma.control.lqr import design_lqr
+    from brahma.control.servo_design import servo_gain
 
     if args.method == "eig" and not args.eigs:
         raise UsageError("--method eig needs --eigs (e.g. --eigs=-40x12,-50x12,-60x12)")
     if args.method == "lqr" and args.eigs:
         raise UsageError("--eigs is for --method eig; --method lqr takes --q and --r")
     model = load_linear_model(args.model)
-    aug = augment_model(model)
     if args.method == "eig":
         try:
             requested = parse_eigenvalues(args.eigs)
         except ValueError as exc:
             raise UsageError(f"--eigs: {exc}") from None
-        design = assign_eigenstructure(aug.A, aug.B, requested, cond_max=args.cond_max)
+        aug, design = servo_gain(model, requested, cond_max=args.cond_max)
         K, requested = design.K, np.asarray(design.eigenvalues)
         achieved = match_eigenvalues(requested, np.linalg.eigvals(closed_loop(aug, K)))
         note = f"cond(V) = {design.cond_V:.3g}, residual = {design.residual:.2g}, "
         note += f"max |achieved - requested| = {np.max(np.abs(achieved - requested)):.2g}"
     else:
+        aug = augment_model(model)
         design = design_lqr(aug.A, aug.B, _weights(args.q, "q"), _weights(args.r, "r"))
         K, requested = design.K, np.zeros(0, dtype=complex)
         achieved = np.sort_complex(np.linalg.eigvals(closed_loop(aug, K)))
