@@ -9,6 +9,12 @@ p99s: median of the samples) and the wall time per simulated second. The ratio a
 the slowdown (1.0: none). The load average is printed with the table.
 
     .venv/bin/python bench/bench_diagram.py --base 173532f
+    .venv/bin/python bench/bench_diagram.py --base 173532f --instructions   # ~25 min
+
+--instructions counts instructions instead (valgrind --tool=callgrind, which counts the same
+for the same code whatever else the machine does): each version runs the target for
+--ticks-short and --ticks-long ticks, and the difference over the extra ticks is the
+instructions per base tick, start-up excluded.
 """
 
 from __future__ import annotations
@@ -48,6 +54,23 @@ def sample(src: Path, ticks: int) -> dict:
     return data
 
 
+def instructions(src: Path, ticks: int) -> int:
+    """Instructions callgrind counts for a child running `ticks` ticks of `src`'s target."""
+    env = dict(os.environ, PYTHONPATH=str(src))
+    out = subprocess.run(["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null",
+                          sys.executable, "-c", CHILD, str(ticks)], env=env, cwd=src,
+                         capture_output=True, text=True, check=True)
+    for line in out.stderr.splitlines():
+        if "Collected :" in line:
+            return int(line.rsplit(":", 1)[1])
+    raise RuntimeError(f"no instruction count in valgrind's output: {out.stderr[-500:]}")
+
+
+def per_tick(src: Path, short: int, long: int) -> float:
+    print(f"callgrind: {src} ...", file=sys.stderr, flush=True)
+    return (instructions(src, long) - instructions(src, short)) / (long - short)
+
+
 def median(samples: list[dict], task: str, key: str) -> float:
     return statistics.median(s["tasks"][task][key] for s in samples)
 
@@ -57,12 +80,23 @@ def main() -> None:
     ap.add_argument("--base", default="173532f", help="the revision to compare with")
     ap.add_argument("--ticks", type=int, default=5000, help="ticks per sample")
     ap.add_argument("--repeats", type=int, default=5, help="samples per version")
+    ap.add_argument("--instructions", action="store_true",
+                    help="count instructions per tick under callgrind instead of timing")
+    ap.add_argument("--ticks-short", type=int, default=100)
+    ap.add_argument("--ticks-long", type=int, default=1100)
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         base = Path(tmp) / "base"
         subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "-q", str(base),
                         args.base], check=True)
         try:
+            if args.instructions:
+                before = per_tick(base, args.ticks_short, args.ticks_long)
+                after = per_tick(ROOT, args.ticks_short, args.ticks_long)
+                print(f"instructions per base tick (callgrind; {args.ticks_long} - "
+                      f"{args.ticks_short} ticks): before ({args.base}) {before:,.0f}, after "
+                      f"{after:,.0f}, after/before {after / before:.3f}")
+                return
             runs: dict[str, list[dict]] = {"before": [], "after": []}
             for i in range(args.repeats):
                 print(f"sample {i + 1}/{args.repeats} ...", file=sys.stderr, flush=True)

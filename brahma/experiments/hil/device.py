@@ -1,5 +1,8 @@
-"""The "physical" motor of H2 and H4: a `brahma device` process on a free loopback port, reached
-over the Zenoh link by the rig's board set, as the rig's target reaches its device nodes.
+"""The "physical" motor of H2 and H4: a device node process on a free loopback port, reached
+over the Zenoh link by the rig's board set, as the rig's target reaches its device nodes. The
+node runs from its typed plan (`brahma.hil.plan.DevicePlan`, written to a temporary file) as
+`python -m brahma.hil.nodes.device --plan FILE`, started by `brahma.hil.spawn.ChildProcess`,
+as the rig launcher starts it.
 
     spec = DeviceSpec(mode="lockstep", period_s=0.001, load="inertia")
     with DeviceProcess(spec) as dev:
@@ -7,27 +10,30 @@ over the Zenoh link by the rig's board set, as the rig's target reaches its devi
         ...                                            # run a diagram or a Target with it
     dev.summary                         # the node's JSON summary (counters, loop timing, link)
 
-`DeviceSpec.model()` builds the same device model in this process (same unit draw, same load),
-for `DeviceModel.differences()` and for offline replicas of a run.
+`DeviceSpec.model()` builds the same device model in this process as the node does
+(`brahma.hil.nodes.device.build_axes`: same unit draw, same load), for
+`DeviceModel.differences()` and for offline replicas of a run.
 """
 
 from __future__ import annotations
 
-import json
-import subprocess
 import sys
 import tempfile
 import uuid
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from brahma.hil import device_model as dm
 from brahma.hil.device_board import COMMAND_TOPIC, sensors_topic
+from brahma.hil.nodes.device import build_axes
+from brahma.hil.plan import ChannelPlan, DevicePlan
 from brahma.hil.rig_boards import RigBoardSet
+from brahma.hil.spawn import ChildProcess
 from brahma.io.encoder import EncoderModel
 from brahma.model.params import HandModel
 from brahma.rt import RtSettings
@@ -36,8 +42,12 @@ from brahma.wire.link import Link, free_local_port
 from brahma.wire.schema import Command, CommandCode, SensorsIn
 
 START_TIMEOUT_S = 30.0
+IDLE_TIMEOUT_S = 30.0  # the node exits after this long without DAC frames or commands
 TARGET_NODE_ID = 1
 LINK_PRIORITY = 50  # SCHED_FIFO of the link's threads, the rig target's default
+NODE_MODULE = "brahma.hil.nodes.device"
+# the model does not depend on the node's endpoints; a plan needs one
+_NO_ENDPOINT = "tcp/127.0.0.1:0"
 
 
 @contextmanager
@@ -57,7 +67,8 @@ def link_threads_priority(priority: int | None) -> Iterator[None]:
 
 @dataclass(frozen=True)
 class DeviceSpec:
-    """The `brahma device` options the experiments use (see `brahma device --help`)."""
+    """The device node options the experiments use (`DevicePlan`'s, see `brahma device
+    --help`): one channel."""
 
     mode: str  # "free" (own clock) | "lockstep" (one period per DAC frame)
     period_s: float
@@ -71,17 +82,22 @@ class DeviceSpec:
     channel: int = 0
     watchdog_s: float = 0.1
 
-    def args(self) -> list[str]:
-        return ["--node-id", str(self.node_id), "--channel", str(self.channel), "--mode",
-                self.mode, "--period-s", repr(self.period_s), "--unit", self.unit, "--seed",
-                str(self.seed), "--load", self.load, "--finger", self.finger, "--joint",
-                self.joint, "--load-inertia", repr(self.load_inertia), "--watchdog-s",
-                repr(self.watchdog_s)]
+    def plan(self, connect: str, rig: str, idle_timeout_s: float = IDLE_TIMEOUT_S
+             ) -> DevicePlan:
+        """The node's plan: connecting to `connect`, on `rig`'s key prefix."""
+        return DevicePlan(
+            node_id=self.node_id, connect=(connect,), rig=rig,
+            channels=(ChannelPlan(self.channel, seed=self.seed, finger=self.finger,
+                                  joint=self.joint),),
+            mode=self.mode, period_s=self.period_s, unit=self.unit, load=self.load,
+            load_inertia=self.load_inertia, watchdog_s=self.watchdog_s,
+            idle_timeout_s=idle_timeout_s)
 
-    def model(self, hand: HandModel) -> tuple[dm.DeviceModel, np.random.SeedSequence]:
-        """The node's model and noise seed, built here as the node builds them."""
-        return dm.build_named(self.unit, seed=self.seed, load=self.load, finger=self.finger,
-                              joint=self.joint, load_inertia=self.load_inertia, hand=hand)
+    def model(self, hand: HandModel) -> tuple[dm.DeviceModel, dm.DeviceState]:
+        """The node's model and initial state (its noise seeded), built here as the node
+        builds them."""
+        models, states = build_axes(self.plan(_NO_ENDPOINT, DevicePlan.rig), hand)
+        return models[0], states[0]
 
 
 class DeviceProcess:
@@ -105,12 +121,20 @@ class DeviceProcess:
                                   listen=[f"tcp/127.0.0.1:{port}"])
             self._record = (self.link.subscribe(sensors_topic(spec.channel), SensorsIn,
                                                 queue_size=record) if record > 0 else None)
-        self._stderr = tempfile.TemporaryFile(mode="w+")
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "brahma.host.cli", "device", *spec.args(), "--connect",
-             f"tcp/127.0.0.1:{port}", "--rig", self.rig, "--idle-timeout-s", "30"],
-            stdout=subprocess.PIPE, stderr=self._stderr, text=True)
+        self._dir = tempfile.TemporaryDirectory(prefix="brahma-device-")
+        try:
+            path = spec.plan(f"tcp/127.0.0.1:{port}", self.rig).write(
+                Path(self._dir.name) / "device.plan.json")
+            self.node = ChildProcess([sys.executable, "-m", NODE_MODULE, "--plan", str(path)],
+                                     "device", role="device")
+        except BaseException:
+            self.link.close()
+            self._dir.cleanup()
+            raise
+        self.proc = self.node.proc
         self.summary: dict[str, Any] | None = None
+        self.stderr = ""
+        self._closed = False
 
     def __enter__(self) -> DeviceProcess:
         return self
@@ -138,21 +162,24 @@ class DeviceProcess:
                 np.array([m.body.counts[0] for m in msgs], dtype=np.int64))
 
     def close(self) -> None:
-        """STOP the node, keep its summary, close the link (a board set on it is shut down
-        first, by its run)."""
-        out = None
-        if self.proc.poll() is None:
-            try:
-                self.link.publish(COMMAND_TOPIC, Command(CommandCode.STOP), tick=0)
-                out, _ = self.proc.communicate(timeout=START_TIMEOUT_S)
-            except Exception:
-                self.proc.kill()
-                self.proc.communicate()
-        else:
-            out = self.proc.stdout.read() if self.proc.stdout else None
-        self.link.close()
-        if out:
-            self.summary = json.loads(out.strip().splitlines()[-1])
-        self._stderr.seek(0)
-        self.stderr = self._stderr.read()
-        self._stderr.close()
+        """STOP the node and wait for it (then the staged stop, if it is still there), keep
+        its summary (its last JSON message) and its stderr, close the link (a board set on it
+        is shut down first, by its run). Idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            if self.node.returncode is None:
+                try:
+                    self.link.publish(COMMAND_TOPIC, Command(CommandCode.STOP), tick=0)
+                except Exception:
+                    pass  # the staged stop ends it
+                else:
+                    self.node.wait(START_TIMEOUT_S)
+            self.node.stop()
+        finally:
+            self.link.close()
+            self._dir.cleanup()
+        self.summary = self.node.last_message
+        self.stderr = self.node.stderr()
+
