@@ -14,7 +14,9 @@ Appendix C; `ServoNode` does the arithmetic, Eq. 4.4-4.7).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -33,6 +35,28 @@ def servo_param_specs(m: int) -> dict[str, ParamSpec]:
             "output.enable": ParamSpec("bool", doc="False: DAC 0 V, servo held in reset")}
 
 
+def declare_servo_ports(block: Block, joint_names: tuple[str, ...],
+                        initial: Mapping[str, Any], **docs: str) -> None:
+    """The servo's interface on `block`: its parameters (K, output.enable, from `initial`) and
+    ports (module docstring), so a block that stands in for the servo (the rig's remote
+    controller) has exactly its ports. `docs` overrides an output's doc by port name."""
+    j = joint_names
+    for key, spec in servo_param_specs(len(j)).items():
+        block.declare_param(key, spec, initial[key])
+    block.declare_input("counts", len(j), "counter reading", j, dtype="int64")
+    block.declare_input("theta_ref", len(j), "rad", j)
+    doc = {"dac_codes": "IP220 codes written (12-bit offset binary, 2048 = 0 V)",
+           "measured_angle": "joint angles the controller computes from the counts "
+                             "(theta_m / eta)",
+           "error": "theta_ref - measured angle",
+           "command": "controller output u after saturation (V), before the DAC"} | docs
+    block.declare_output("dac_codes", len(j), "IP220 code", j, dtype="int64",
+                         doc=doc["dac_codes"])
+    block.declare_output("measured_angle", len(j), "rad", j, doc=doc["measured_angle"])
+    block.declare_output("error", len(j), "rad", j, doc=doc["error"])
+    block.declare_output("command", len(j), "V", j, doc=doc["command"])
+
+
 @dataclass
 class ServoBlockState:
     node: ServoNodeState
@@ -46,20 +70,7 @@ class ServoBlock(Block):
                  K: np.ndarray, *, enable: bool = True, name: str = "servo") -> None:
         super().__init__(name, divisor)
         self.node = node
-        j = joint_names
-        specs = servo_param_specs(len(j))
-        self.declare_param("K", specs["K"], K)
-        self.declare_param("output.enable", specs["output.enable"], enable)
-        self.declare_input("counts", len(j), "counter reading", j, dtype="int64")
-        self.declare_input("theta_ref", len(j), "rad", j)
-        self.declare_output("dac_codes", len(j), "IP220 code", j, dtype="int64",
-                            doc="IP220 codes written (12-bit offset binary, 2048 = 0 V)")
-        self.declare_output("measured_angle", len(j), "rad", j,
-                            doc="joint angles the controller computes from the counts "
-                                "(theta_m / eta)")
-        self.declare_output("error", len(j), "rad", j, doc="theta_ref - measured angle")
-        self.declare_output("command", len(j), "V", j,
-                            doc="controller output u after saturation (V), before the DAC")
+        declare_servo_ports(self, joint_names, {"K": K, "output.enable": enable})
         self.hold = False
 
     def create_state(self) -> ServoBlockState:

@@ -43,7 +43,7 @@ import numpy as np
 
 from brahma.blocks.block import Block, Context
 from brahma.blocks.reference import reference_param_specs
-from brahma.blocks.servo import servo_param_specs
+from brahma.blocks.servo import declare_servo_ports
 from brahma.errors import ConfigError
 from brahma.hil.device_board import COMMAND_TOPIC
 from brahma.hil.rig_boards import ZERO_CODE, RigBoardSet
@@ -129,19 +129,14 @@ class RemoteController(Block):
                  lateness: TickLateness | None = None, max_lag_s: float = 0.1,
                  name: str = "controller") -> None:
         super().__init__(name, divisor)
-        j = joint_names
-        for key, spec in servo_param_specs(len(j)).items():  # relayed to the node's servo
-            self.declare_param(key, spec, initial[key])
+        declare_servo_ports(  # the servo's parameters (relayed to the node's) and ports
+            self, joint_names, initial,
+            dac_codes="IP220 codes on the DAC pins (the node's last command applied)",
+            measured_angle="joint angles the counts sent to the node mean (theta_m / eta)",
+            command="the voltages on the DAC pins")
         # the node's own parameters (its servo's and its reference's): the ones it is sent
-        self.relayed = frozenset((*servo_param_specs(len(j)), *reference_param_specs(len(j))))
-        self.declare_input("counts", len(j), "counter reading", j, dtype="int64")
-        self.declare_input("theta_ref", len(j), "rad", j)
-        self.declare_output("dac_codes", len(j), "IP220 code", j, dtype="int64",
-                            doc="IP220 codes on the DAC pins (the node's last command applied)")
-        self.declare_output("measured_angle", len(j), "rad", j,
-                            doc="joint angles the counts sent to the node mean (theta_m / eta)")
-        self.declare_output("error", len(j), "rad", j, doc="theta_ref - measured angle")
-        self.declare_output("command", len(j), "V", j, doc="the voltages on the DAC pins")
+        self.relayed = frozenset((*(p.name for p in self.params),
+                                  *reference_param_specs(len(joint_names))))
         if policy not in POLICIES:
             raise ConfigError(f"watchdog policy: expected one of {POLICIES}, got {policy!r}")
         if not (0 <= sync_wait_s < 1.0):
