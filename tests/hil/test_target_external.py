@@ -24,6 +24,7 @@ from brahma.hil.target_params import param_specs
 from brahma.host.cli import main
 from brahma.host.client import ExternalModeClient, RejectedError
 from brahma.logs import read_log
+from brahma.rt import RtSettings
 from brahma.wire.link import free_local_port
 from brahma.wire.schema import NodeState
 
@@ -300,3 +301,16 @@ def test_a_generated_token_is_printed_and_works(monkeypatch):
 def test_bad_external_mode_options_are_refused(args, message, capsys):
     assert main(["target", "--no-rt", "--duration", "1", "--fingers", "III", *args]) == 2
     assert message in capsys.readouterr().err
+
+
+def test_after_the_run_the_status_does_not_say_the_outputs_are_live():
+    control = TargetControl()
+    target = Target(Scenario(fingers="III"), TargetOptions(realtime=False, rt=RtSettings.none(),
+                                                         status_every_s=0),
+                    task_wrapper=control.wrap)
+    assert "outputs live" in control.status().text
+    control.run(duration_s=0.05)
+    text = control.status().text
+    assert "outputs live" not in text and "outputs at 0 V (the run ended)" in text
+    assert "run completed after 50 ticks" in text
+    assert np.all(target.taps["voltage"].read_since(0).values[-1] == 0.0)  # the safe state

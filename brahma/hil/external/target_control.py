@@ -203,7 +203,9 @@ class TargetControl:
     # ---- reporting
     def _text(self) -> str:
         out, since = self.output, self._since
-        text = {OutputState.LIVE: "outputs live",
+        # after the run the safe state holds every output at 0 V, whatever the latch says
+        live = "outputs at 0 V (the run ended)" if self._ended.is_set() else "outputs live"
+        text = {OutputState.LIVE: live,
                 OutputState.ESTOP: f"E-stop latched at tick {since}: outputs at 0 V until reset",
                 OutputState.HELD: f"held at 0 V since reset at tick {since}: start re-enables "
                                   "the outputs"}[out]
