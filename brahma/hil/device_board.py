@@ -27,9 +27,12 @@ another one (a device on DAC channel 6 counted on channel 2). Unserved counter c
 reading then (as the board does). The link carries no index pulses: index_mode must be "off".
 
 Stale streams: every counter read checks whether a new sample arrived on the channel since the
-previous read. After `stale_after` consecutive reads without one, the read raises
-`StaleStreamError` (and `stale_channels` lists it) until samples flow again: the target's loop
-faults and its drivers go to the safe state. In lockstep mode a read first waits up to
+previous read. After `stale_after` consecutive reads without one, and (`stale_after_s` > 0) at
+least `stale_after_s` of wall time since the last one, the read raises `StaleStreamError` (and
+`stale_channels` lists it) until samples flow again: the target's loop faults and its drivers
+go to the safe state. Both, so that neither a burst of catch-up reads (a late target running
+ticks faster than real time) nor a target too slow to make many reads hides or fakes a dead
+device. In lockstep mode a read first waits up to
 `sync_timeout_s` for the reply to the last DAC frame written (paired `DeviceDac`).
 """
 
@@ -174,6 +177,7 @@ class _Channel:
                                                queue_size=1)
         self.zero = 0  # register value that reads 0
         self.unchanged = 0  # consecutive reads without a new sample
+        self.fresh_at = time.monotonic()  # when a read last found a new sample
 
     def register(self) -> int:
         s = self.sensors.latest()
@@ -208,13 +212,14 @@ class DeviceQuadrature(QuadratureBoard):
     Configuration keys (besides slot and index_mode): channels (the served counter channels,
     each fed by the device node of the same --channel, default (0,); or a mapping counter
     channel -> device channel, e.g. {2: 6} for the device on DAC channel 6), mode
-    ("free" | "lockstep"), stale_after (reads, default 20), sync_timeout_s (lockstep, default
-    0.01), activate_timeout_s (default 10). Lockstep needs the paired `dac`.
+    ("free" | "lockstep"), stale_after (reads, default 20), stale_after_s (wall time without a
+    sample as well, default 0: reads only), sync_timeout_s (lockstep, default 0.01),
+    activate_timeout_s (default 10). Lockstep needs the paired `dac`.
     """
 
     param_defaults: ClassVar[Mapping[str, Any]] = MappingProxyType({
         **QuadratureBoard.param_defaults, "channels": (0,), "mode": "free", "stale_after": 20,
-        "sync_timeout_s": 0.01, "activate_timeout_s": 10.0})
+        "stale_after_s": 0.0, "sync_timeout_s": 0.01, "activate_timeout_s": 10.0})
 
     def __init__(self, link: Link, dac: DeviceDac | None = None, name: str | None = None) -> None:
         super().__init__(name or "device-IP-Quadrature")
@@ -247,7 +252,7 @@ class DeviceQuadrature(QuadratureBoard):
         if not isinstance(p["stale_after"], int) or p["stale_after"] < 1:
             raise DriverConfigError(f"{self.name}: stale_after must be an int >= 1, "
                                     f"got {p['stale_after']!r}")
-        for key in ("sync_timeout_s", "activate_timeout_s"):
+        for key in ("stale_after_s", "sync_timeout_s", "activate_timeout_s"):
             v = p[key]
             if not isinstance(v, int | float) or not 0 <= v < 3600:
                 raise DriverConfigError(f"{self.name}: {key} must be seconds in 0..3600, "
@@ -295,13 +300,18 @@ class DeviceQuadrature(QuadratureBoard):
             ch.fresh()
             ch.zero = ch.register()
             ch.unchanged = 0
+            ch.fresh_at = time.monotonic()
 
     # --- reads
     @property
     def stale_channels(self) -> tuple[int, ...]:
         """Served channels whose stream is stale now."""
-        n = self.params.get("stale_after", 1)
-        return tuple(c for c, ch in self._served.items() if ch.unchanged >= n)
+        return tuple(c for c, ch in self._served.items() if self._stale(ch, time.monotonic()))
+
+    def _stale(self, ch: _Channel, now: float) -> bool:
+        p = self.params
+        return ch.unchanged >= p.get("stale_after", 1) and \
+            now - ch.fresh_at >= p.get("stale_after_s", 0.0)
 
     def latest_sensors(self, channel: int) -> Message | None:
         """The newest SensorsIn message of a served channel (with its ADC code), or None."""
@@ -334,16 +344,25 @@ class DeviceQuadrature(QuadratureBoard):
                 continue
             if wait:
                 ch.wait_tick(self._dac.last_tick, p["sync_timeout_s"])
-            ch.unchanged = 0 if ch.fresh() else ch.unchanged + 1
-            if ch.unchanged >= p["stale_after"]:
+            now = time.monotonic()
+            if ch.fresh():
+                ch.unchanged, ch.fresh_at = 0, now
+            else:
+                ch.unchanged += 1
+            if self._stale(ch, now):
                 stale.append(c)
             out[j] = to_register(ch.register() - ch.zero)
         if stale:
             self.last_fault = (f"{self.name}: stale counts on channel(s) "
                                f"{', '.join(map(str, stale))}: no new sample for "
-                               f"{p['stale_after']} reads (device node stopped or link lost)")
+                               f"{p['stale_after']} reads"
+                               f"{self._stale_time_text()} (device node stopped or link lost)")
             raise StaleStreamError(self.last_fault)
         return out
+
+    def _stale_time_text(self) -> str:
+        s = self.params["stale_after_s"]
+        return f" and {s * 1e3:g} ms" if s > 0 else ""
 
     def _reset_hw(self, channels: np.ndarray) -> None:
         for c in channels.tolist():

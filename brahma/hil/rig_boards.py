@@ -16,7 +16,6 @@ import numpy as np
 from brahma.blocks.sim_boards import SimBoardSet
 from brahma.errors import ConfigError
 from brahma.hil.device_board import DeviceDac, DeviceQuadrature
-from brahma.hil.watchdog import TickLateness
 from brahma.io.dac import DacBoard
 from brahma.io.driver import LifecycleState
 from brahma.io.encoder import EncoderModel
@@ -46,8 +45,8 @@ class RigBoardSet:
 
     def __init__(self, n_joints: int, encoder: EncoderModel, *, link: Link | None = None,
                  devices: dict[int, int] | None = None, device_mode: str = "free",
-                 stale_after: int = 20, activate_timeout_s: float = 10.0,
-                 sync_timeout_s: float = 0.01) -> None:
+                 stale_after: int = 20, stale_after_s: float = 0.0,
+                 activate_timeout_s: float = 10.0, sync_timeout_s: float = 0.01) -> None:
         self.sim = SimBoardSet(n_joints, encoder)
         self.n_joints = n_joints
         self.encoder = encoder
@@ -76,7 +75,8 @@ class RigBoardSet:
             for b, channels in boards.items():
                 quad = DeviceQuadrature(link, self.device_dac, f"device-IP-Quadrature#{b}")
                 quad.configure({"channels": channels, "mode": device_mode,
-                                "stale_after": stale_after, "sync_timeout_s": sync_timeout_s,
+                                "stale_after": stale_after, "stale_after_s": stale_after_s,
+                                "sync_timeout_s": sync_timeout_s,
                                 "activate_timeout_s": activate_timeout_s})
                 self.device_quads[b] = quad
         self.lockstep = device_mode == "lockstep"
@@ -175,7 +175,8 @@ class RigBoardSet:
 
     def read_devices(self) -> np.ndarray:
         """Read every device counter once (call once per base tick: a read without a new
-        sample counts towards the stale-stream limit); their counts, in `physical` order."""
+        sample counts towards the stale-stream limit, `DeviceQuadrature`); their counts, in
+        `physical` order."""
         for i, (_, b, c) in enumerate(self._served):
             self._device_counts[i] = self.device_quads[b].read_counts(c)[0]
         return self._device_counts
@@ -209,8 +210,7 @@ class HybridCoupling:
     on it); the device's own load model is what its motor carries."""
 
     def __init__(self, boards: RigBoardSet, plant: PlantNode, state: PlantNodeState,
-                 base_period_s: float, window: int = 4,
-                 lateness: TickLateness | None = None) -> None:
+                 base_period_s: float, window: int = 4) -> None:
         if not len(boards.physical):
             raise ConfigError("hybrid coupling: the board set has no device channels")
         self.boards, self.plant, self.state = boards, plant, state
@@ -230,18 +230,12 @@ class HybridCoupling:
         self.dt = base_period_s
         self._history: deque[np.ndarray] = deque(maxlen=window + 1)
         self.last_angles = np.zeros(len(self.joints))  # device motor angles (rad)
-        self.lateness = lateness or TickLateness(base_period_s)
-        self._read_once = False
 
     def __call__(self, tick: int) -> None:
-        # a late tick (catching up) holds the last reading: a device on its own clock cannot
-        # have sent a sample for it, and a read without one counts towards the stale limit;
-        # a lockstep device answered this tick's frame, late or not
-        if self._read_once and not self.boards.lockstep and self.lateness(tick):
-            theta = self.last_angles
-        else:
-            theta = self.boards.read_devices() * self.rad_per_count
-            self._read_once = True
+        # every tick reads, late or not: catching up, the reads find no new sample and hold
+        # the last one; the stale limit also counts wall time, so they do not end the run,
+        # and a target that is late on every tick still finds a dead device
+        theta = self.boards.read_devices() * self.rad_per_count
         h = self._history
         h.append(theta)
         rate = (theta - h[0]) / (self.dt * (len(h) - 1)) if len(h) > 1 else np.zeros_like(theta)

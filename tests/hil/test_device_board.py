@@ -178,6 +178,28 @@ def test_a_stopped_device_makes_the_stream_stale_and_a_restarted_one_clears_it(r
     assert quad.stale_channels == ()
 
 
+def test_with_stale_after_s_a_burst_of_reads_is_not_stale_but_a_dead_device_is(rig):
+    # a late target catches up with reads faster than the device sends: those reads find no
+    # new sample but are not a dead stream; a target late on every tick, reading slowly, still
+    # finds a dead device (the wall time counts as well as the reads)
+    node, _, _, quad = rig
+    quad.configure({"stale_after": 5, "stale_after_s": 0.05})
+    quad.activate()
+    paced_reads(quad, 3)
+    for _ in range(200):  # back to back: far more than 5 reads within one device period
+        quad.read_counts(0)
+    assert quad.stale_channels == ()
+    node.stop()
+    time.sleep(0.01)
+    paced_reads(quad, 1)  # what was still in flight
+    start = time.monotonic()
+    with pytest.raises(StaleStreamError, match=r"5 reads and 50 ms"):
+        while time.monotonic() - start < DEADLINE_S:
+            quad.read_counts(0)
+            time.sleep(0.01)  # a read every 10 ms: the 5 reads come before the 50 ms
+    assert time.monotonic() - start >= 0.05 - 0.011  # not before the wall-time limit
+
+
 def move_and_stop(node, dac, volts=2.0, writes=50):
     """Drive the motor, then deactivate the DAC (0 V) and wait until friction holds it."""
     dac.activate()

@@ -14,7 +14,7 @@ real time, past the 100 ms max lag: its outputs go to 0 V at the first tick afte
 
 Device node killed (hybrid rig, degrade policy so that a late command does not end the run
 first): the target's counter read of the device channel finds no new sample for stale_after
-(50) on-time reads, the run faults and ends with every output at 0 V."""
+(50) reads and 50 ms, the run faults and ends with every output at 0 V."""
 
 import os
 import random

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from brahma.hil import device_model as dm
+from brahma.hil.defaults import BASE_PERIOD_S
 from brahma.hil.device_board import COMMAND_TOPIC, sensors_topic
 from brahma.hil.nodes.device import build_axes
 from brahma.hil.plan import ChannelPlan, DevicePlan
@@ -145,10 +146,13 @@ class DeviceProcess:
     def board_set(self, n_joints: int, joint: int, encoder: EncoderModel) -> RigBoardSet:
         """The rig's board set of `n_joints` channels with `joint` on this device (its channel,
         its mode), as `brahma.hil.nodes.target` builds it; activated by its `bring_up`."""
+        free = self.spec.mode == "free"  # wall time counts too (`DeviceQuadrature`)
         with link_threads_priority(self.link_priority):  # its subscriptions' threads
             return RigBoardSet(n_joints, encoder, link=self.link,
                                devices={joint: self.spec.channel}, device_mode=self.spec.mode,
-                               stale_after=self.stale_after, activate_timeout_s=START_TIMEOUT_S,
+                               stale_after=self.stale_after,
+                               stale_after_s=self.stale_after * BASE_PERIOD_S if free else 0.0,
+                               activate_timeout_s=START_TIMEOUT_S,
                                sync_timeout_s=self.sync_timeout_s)
 
     def samples(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -46,7 +46,6 @@ from brahma.experiments.hil.probe import DeviceProbe
 from brahma.hil.rig_boards import HybridCoupling
 from brahma.hil.scenario import Scenario
 from brahma.hil.target import Target, TargetOptions, TargetResult
-from brahma.hil.watchdog import TickLateness
 from brahma.io.encoder import EncoderModel
 from brahma.model.params import HandModel
 from brahma.rt import LagSummary, OverrunPolicy, RtSettings, RunResult
@@ -215,10 +214,9 @@ def run_finger(setup: FingerSetup, spec: RunSpec, duration_s: float,
             boards = dev.board_set(len(setup.joints), setup.physical_index, setup.encoder)
             target = Target(setup.scenario, opt, hand=setup.hand, reference=reference,
                             boards=boards)
-            lateness = TickLateness(H, spec.realtime)  # as the rig's target node wires them
             coupling = HybridCoupling(boards, target.plant, target.plant_state, H,
-                                      window=DIVISOR, lateness=lateness)
-            probe = DeviceProbe(boards, n, coupling, lateness)
+                                      window=DIVISOR)
+            probe = DeviceProbe(boards, n, coupling)
             target.executive.add_boundary_hook(probe)
             result = _run(target, spec, duration_s)
             samples = dev.samples() if record else None

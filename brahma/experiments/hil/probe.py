@@ -2,7 +2,8 @@
 device read (the hybrid coupling, `brahma.hil.rig_boards.HybridCoupling`, or the board set's
 `read_devices`) and records, per tick, the newest sample of the device channel (the node's own
 tick and send stamp), the DAC frame it should answer, when the read started and ended, and
-whether the coupling held the previous reading instead (a late tick, see `HybridCoupling`).
+whether it found no new sample (the previous one held: a late tick catching up, or the device
+between two of its own ticks).
 """
 
 from __future__ import annotations
@@ -13,28 +14,26 @@ from collections.abc import Callable
 import numpy as np
 
 from brahma.hil.rig_boards import RigBoardSet
-from brahma.hil.watchdog import TickLateness
 from brahma.io.quadrature import QuadratureBoard
 
 
 class DeviceProbe:
     """`read(tick)` at every tick boundary, and its record for ticks 0..n-1 (module doc)."""
 
-    def __init__(self, boards: RigBoardSet, n: int, read: Callable[[int], object],
-                 lateness: TickLateness | None = None) -> None:
+    def __init__(self, boards: RigBoardSet, n: int, read: Callable[[int], object]) -> None:
         if len(boards.physical) != 1:
             raise ValueError(f"the probe follows one device channel, the board set has "
                              f"{len(boards.physical)}")
         per = QuadratureBoard.n_channels
         j = int(boards.physical[0])
         self.quad, self.channel = boards.device_quads[j // per], j % per
-        self.boards, self.read, self.lateness, self.n = boards, read, lateness, n
+        self.boards, self.read, self.n = boards, read, n
         self.own_tick = np.full(n, -1, dtype=np.int64)  # the node's tick of the sample
         self.stamp_ns = np.zeros(n, dtype=np.int64)  # its send stamp (link clock)
         self.frame_tick = np.full(n, -1, dtype=np.int64)  # the last DAC frame's tick
         self.start_ns = np.zeros(n, dtype=np.int64)  # the read began (CLOCK_MONOTONIC)
         self.read_ns = np.zeros(n, dtype=np.int64)  # ... and ended
-        self.held = np.zeros(n, dtype=bool)  # the coupling kept the previous reading
+        self.held = np.zeros(n, dtype=bool)  # no new sample: the previous one held
 
     def __call__(self, tick: int) -> None:
         start = time.monotonic_ns()
@@ -47,7 +46,8 @@ class DeviceProbe:
             self.own_tick[tick], self.stamp_ns[tick] = s.tick, s.stamp_ns
         dac = self.boards.device_dac
         self.frame_tick[tick] = -1 if dac is None else dac.last_tick
-        self.held[tick] = tick > 0 and self.lateness is not None and self.lateness(tick)
+        self.held[tick] = tick > 0 and self.own_tick[tick] >= 0 and \
+            self.own_tick[tick] == self.own_tick[tick - 1]
 
     def mismatches(self) -> int:
         """Lockstep: reads whose newest sample did not answer the last DAC frame."""

@@ -131,6 +131,8 @@ class RigTarget:
                                                for j, c in self.devices.items()},
                                       device_mode=plan.device_mode,
                                       stale_after=plan.stale_after,
+                                      stale_after_s=plan.stale_after * scenario.base_period_s
+                                      if plan.device_mode == "free" else 0.0,
                                       activate_timeout_s=plan.ready_timeout_s,
                                       sync_timeout_s=0.01 if opt.realtime else 1.0)
             self.rc: RemoteController | None = None
@@ -148,8 +150,7 @@ class RigTarget:
                 self.coupling = HybridCoupling(self.boards, self.target.plant,
                                                self.target.plant_state,
                                                scenario.base_period_s,
-                                               window=rig.controller_divisor,
-                                               lateness=self.lateness)
+                                               window=rig.controller_divisor)
                 ex.add_boundary_hook(self.coupling)
             if self.rc is not None:
                 ex.add_boundary_hook(self.rc.hook)
