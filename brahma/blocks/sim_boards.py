@@ -17,9 +17,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from brahma.io._checks import finite_values
 from brahma.io.driver import IP_SLOTS, LifecycleState
 from brahma.io.encoder import EncoderModel
 from brahma.io.sim import SimIp220, SimIpQuadrature
+from brahma.model.sensors import floor_cells
 
 
 class SimBoardSet:
@@ -36,9 +38,10 @@ class SimBoardSet:
         j = np.arange(n_joints)
         self._dac_split = _split(j, SimIp220.n_channels)
         self._quad_split = _split(j, SimIpQuadrature.n_channels)
-        # per counter board: its joints and channels (None: all four, in order)
-        self._shafts = [(sel, None if ch.tolist() == list(range(SimIpQuadrature.n_channels))
+        # per counter board: its joints and channels (a slice: all four, in order)
+        self._shafts = [(sel, slice(None) if ch.tolist() == list(range(SimIpQuadrature.n_channels))
                          else ch) for sel, ch in self._quad_split]
+        self._rad_per_count = encoder.rad_per_count
         self._counts = np.zeros(n_joints, dtype=np.int64)
         self._volts = np.zeros(n_joints)
 
@@ -106,9 +109,12 @@ class SimBoardSet:
         return out
 
     def set_motor_angles(self, angles: np.ndarray) -> None:
-        """The motor-shaft angle each encoder sees (rad)."""
+        """The motor-shaft angle each encoder sees (rad): every shaft quantized in one pass
+        (`SimIpQuadrature.set_shaft_angles` of each board, at a fraction of the cost)."""
+        a = finite_values("SimBoardSet.set_motor_angles", angles, self.n_joints, "rad")
+        counts = floor_cells(a, self._rad_per_count)
         for board, (sel, ch) in zip(self.quads, self._shafts, strict=True):
-            board.set_shaft_angles(angles[sel], ch)
+            board.track_counts(counts[sel], ch)
 
 
 def _split(joints: np.ndarray, per_board: int) -> list[tuple[slice, np.ndarray]]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -35,6 +36,7 @@ class SimIpQuadrature(QuadratureBoard):
         self._absolute = np.zeros(n, dtype=np.int64)  # encoder counts of the shaft angle
         self._zero = np.zeros(n, dtype=np.int64)  # absolute count at which the counter reads 0
         self._armed = np.zeros(n, dtype=bool)
+        self._n_armed = 0  # channels armed for an index pulse (`_armed.sum()`, kept in step)
         self._seen = np.zeros(n, dtype=bool)
         self._latched = np.zeros(n, dtype=np.int64)
         self._rad_per_count = np.array([e.rad_per_count for e in encs])
@@ -57,16 +59,22 @@ class SimIpQuadrature(QuadratureBoard):
         who = f"{self.name}.set_shaft_angles"
         ch = _checks.select_channels(who, channels, self.n_channels)
         angles = _checks.finite_values(who, angles_rad, ch.size, "rad")
-        new = floor_cells(angles, self._rad_per_count[ch])  # angle_to_counts, per channel
-        armed = self._armed[ch]
-        if armed.any():  # `_index`, for every channel at once
-            old, c = self._absolute[ch], self._per_turn[ch]
-            up = new > old
+        self.track_counts(floor_cells(angles, self._rad_per_count[ch]), ch)
+
+    def track_counts(self, counts: np.ndarray, channels: np.ndarray | slice) -> None:
+        """The encoders' absolute counts of the selected channels (`angle_to_counts` of their
+        shafts): the per-tick path of a board set that checked its channels when it was built
+        and quantizes every shaft in one pass. No argument checks."""
+        if self._n_armed:  # `_index`, for every channel at once
+            armed = self._armed[channels]
+            ch = np.arange(self.n_channels)[channels]
+            old, c = self._absolute[channels], self._per_turn[channels]
+            up = counts > old
             m = old // c + up  # up: smallest m with m*c > old; else the largest m*c <= old
-            crossed = armed & np.where(up, m * c <= new, m * c > new)
+            crossed = armed & np.where(up, m * c <= counts, m * c > counts)
             for i in np.flatnonzero(crossed).tolist():
                 self._crossed(int(ch[i]), int(m[i]) * int(c[i]))
-        self._absolute[ch] = new
+        self._absolute[channels] = counts
 
     def _index(self, ch: int, old: int, new: int) -> None:
         """First index transition from `old` to `new` in the direction of motion, if any."""
@@ -84,7 +92,7 @@ class SimIpQuadrature(QuadratureBoard):
         """The index pulse at absolute count `at`: latch the count, disarm, reset if so set."""
         self._latched[ch] = to_register(at - self._zero[ch], self.counter_bits)
         self._seen[ch] = True
-        self._armed[ch] = False
+        self._set_armed(ch, False)
         if self.params["index_mode"][ch] == "reset":
             self._zero[ch] = at
 
@@ -93,7 +101,11 @@ class SimIpQuadrature(QuadratureBoard):
         self._clear_index_hw(np.arange(self.n_channels))
 
     def _on_deactivate(self) -> None:
-        self._armed[:] = False
+        self._set_armed(slice(None), False)
+
+    def _set_armed(self, channels: Any, armed: Any) -> None:
+        self._armed[channels] = armed
+        self._n_armed = int(self._armed.sum())
 
     def _read_registers_hw(self, channels: np.ndarray) -> np.ndarray:
         return to_register(self._absolute[channels] - self._zero[channels], self.counter_bits)
@@ -106,6 +118,6 @@ class SimIpQuadrature(QuadratureBoard):
 
     def _clear_index_hw(self, channels: np.ndarray) -> None:
         modes = np.array(self.params["index_mode"])[channels]
-        self._armed[channels] = modes != "off"
+        self._set_armed(channels, modes != "off")
         self._seen[channels] = False
         self._latched[channels] = 0
