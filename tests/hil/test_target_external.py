@@ -314,3 +314,20 @@ def test_after_the_run_the_status_does_not_say_the_outputs_are_live():
     assert "outputs live" not in text and "outputs at 0 V (the run ended)" in text
     assert "run completed after 50 ticks" in text
     assert np.all(target.taps["voltage"].read_since(0).values[-1] == 0.0)  # the safe state
+
+
+def test_a_guards_0_volt_hold_shows_in_the_status_not_outputs_live():
+    holds: set[str] = set()
+    control = TargetControl(holds=lambda: holds)
+    Target(Scenario(fingers="III"), TargetOptions(realtime=False, rt=RtSettings.none(),
+                                                  status_every_s=0), task_wrapper=control.wrap)
+    assert control.status().text == "outputs live"
+    holds.add("lag")
+    text = control.status().text
+    assert "outputs live" not in text and text.startswith("outputs at 0 V: real time lost")
+    holds.update({"watchdog", "estop"})  # the E-stop has its own state and text
+    assert control.status().text == ("outputs at 0 V: real time lost (the target runs behind "
+                                     "by more than the max lag), watchdog (no command from "
+                                     "the controller node in time)")
+    holds.clear()
+    assert control.status().text == "outputs live"

@@ -39,7 +39,7 @@ import os
 import secrets
 import sys
 import threading
-from collections.abc import Sequence
+from collections.abc import Callable, Iterable, Sequence
 from typing import TextIO
 
 from brahma.errors import ConfigError
@@ -55,6 +55,11 @@ from brahma.wire.schema import NodeState
 
 HOLD_TAP = "output_hold"
 _ENDED = "the run has ended (a target runs once): launch a new brahma target"
+
+
+# the reasons a rig's board set holds its outputs at 0 V (`RigBoardSet.inhibit`), as shown
+HOLD_TEXT = {"watchdog": "watchdog (no command from the controller node in time)",
+             "lag": "real time lost (the target runs behind by more than the max lag)"}
 
 
 class OutputState(enum.IntEnum):
@@ -86,8 +91,10 @@ class TargetControl:
     """The `RunControl` of a `Target` (module docstring). Pass `wrap` as the Target's
     `task_wrapper`, then run the target through `run` (or `run_external`)."""
 
-    def __init__(self, stop_timeout_s: float = 10.0) -> None:
+    def __init__(self, stop_timeout_s: float = 10.0,
+                 holds: Callable[[], Iterable[str]] | None = None) -> None:
         self.output = OutputState.LIVE
+        self.holds = holds  # the 0 V holds besides the latch (a rig's watchdog and lag guard)
         self.target: Target | None = None
         self.timed: list[TimedTask] = []
         self.tick = -1  # the last tick boundary
@@ -204,7 +211,7 @@ class TargetControl:
     def _text(self) -> str:
         out, since = self.output, self._since
         # after the run the safe state holds every output at 0 V, whatever the latch says
-        live = "outputs at 0 V (the run ended)" if self._ended.is_set() else "outputs live"
+        live = "outputs at 0 V (the run ended)" if self._ended.is_set() else self._live_text()
         text = {OutputState.LIVE: live,
                 OutputState.ESTOP: f"E-stop latched at tick {since}: outputs at 0 V until reset",
                 OutputState.HELD: f"held at 0 V since reset at tick {since}: start re-enables "
@@ -218,6 +225,13 @@ class TargetControl:
         elif self._ended.is_set():
             text += "; the run failed to start"
         return text
+
+    def _live_text(self) -> str:
+        """The latch is open: live, unless a guard holds the outputs at 0 V."""
+        held = sorted(h for h in (self.holds() if self.holds else ()) if h in HOLD_TEXT)
+        if not held:
+            return "outputs live"
+        return "outputs at 0 V: " + ", ".join(HOLD_TEXT[h] for h in held)
 
     def _event(self, event: str, tick: int) -> None:
         """The command on the target's output and in the run log's /timing."""

@@ -138,7 +138,7 @@ class RigTarget:
             self.rc: RemoteController | None = None
             self.lateness = TickLateness(scenario.base_period_s, opt.realtime)  # the hooks
             factory = self._remote_controller if self.remote else None
-            self.control = TargetControl()
+            self.control = TargetControl(holds=lambda: self.boards.inhibited)
             self.target = Target(scenario, opt, hand=hand, params_file=params_file,
                                  out=self.out, boards=self.boards, controller=factory,
                                  task_wrapper=self.control.wrap)
