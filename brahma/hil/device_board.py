@@ -168,10 +168,13 @@ def _channel_pairs(spec: Any) -> tuple[tuple[int, int], ...] | None:
 class _Channel:
     """One served counter channel: its inboxes and freshness bookkeeping."""
 
-    def __init__(self, link: Link, channel: int) -> None:
+    def __init__(self, link: Link, channel: int, polled: bool) -> None:
+        # a free-running device's 1 kHz stream is polled by the loop (no callback thread that
+        # competes with it for the GIL); lockstep reads wait for the reply, woken by a callback
         self.arrived = threading.Event()
-        self.sensors: Inbox = link.subscribe(sensors_topic(channel), SensorsIn,
-                                             callback=lambda _m: self.arrived.set())
+        self.sensors: Inbox = link.subscribe(
+            sensors_topic(channel), SensorsIn, polled=polled,
+            callback=None if polled else lambda _m: self.arrived.set())
         self.status: Inbox = link.subscribe(status_topic(channel), Status)
         self.heartbeat: Inbox = link.subscribe(heartbeat_topic(channel), Heartbeat,
                                                queue_size=1)
@@ -182,6 +185,12 @@ class _Channel:
     def register(self) -> int:
         s = self.sensors.latest()
         return 0 if s is None else int(to_register(s.value.body.counts[0]))
+
+    def arrival(self, timeout_s: float) -> bool:
+        """Wait up to `timeout_s` for a sample after the last `fresh` (and `arrived.clear`)."""
+        if self.sensors.polled:
+            return self.sensors.wait(timeout_s) is not None
+        return self.arrived.wait(timeout_s)
 
     def fresh(self) -> bool:
         """Whether a sample arrived since the last call (drains the queue)."""
@@ -260,9 +269,13 @@ class DeviceQuadrature(QuadratureBoard):
         return {**p, "channels": pairs}
 
     def _on_configure(self, params: Mapping[str, Any]) -> None:
+        polled = params["mode"] == "free"
         for _, d in params["channels"]:
+            if d in self._all and self._all[d].sensors.polled != polled:  # the mode changed
+                raise DriverConfigError(f"{self.name}: device channel {d} was configured in "
+                                        f"the other mode; use a new board to change it")
             if d not in self._all:
-                self._all[d] = _Channel(self._link, d)
+                self._all[d] = _Channel(self._link, d, polled)
         self._served = {c: self._all[d] for c, d in params["channels"]}
 
     # --- lifecycle
@@ -287,7 +300,7 @@ class DeviceQuadrature(QuadratureBoard):
                 self._dac.publish_sync()
             step_end = min(deadline, time.monotonic() + _SYNC_RETRY_S)
             for c, ch in list(waiting.items()):
-                if ch.arrived.wait(max(0.0, step_end - time.monotonic())):
+                if ch.arrival(max(0.0, step_end - time.monotonic())):
                     del waiting[c]
             if waiting and time.monotonic() >= deadline:
                 missing = ", ".join(map(str, sorted(waiting)))

@@ -1,10 +1,10 @@
 """Moves tapped samples and parameter changes into the run log, off the real-time path.
 
 The tasks write taps (never blocking); `LogPump.drain()` copies what is new in every tap and
-every parameter change since the last call into the `RunLogWriter`. In a real-time run a
-background thread calls it every `period_s` (and a status callback every `status_every_s`); in
-an as-fast-as-possible run the executive calls it as a task, so nothing can be overwritten
-before it is read.
+every parameter change since the last call into the `RunLogWriter`, one `write_samples` block
+per tap and drain (no Python work per sample). In a real-time run a background thread calls it
+every `period_s` (and a status callback every `status_every_s`); in an as-fast-as-possible run
+the executive calls it as a task, so nothing can be overwritten before it is read.
 """
 
 from __future__ import annotations
@@ -17,9 +17,6 @@ from brahma.logs import RunLogWriter
 from brahma.rt.params import ParamServer
 from brahma.rt.taps import TapSet
 from brahma.rt.threads import NamedThread
-
-# samples handed to the writer between two voluntary GIL releases of the pump thread
-_YIELD_EVERY = 16
 
 
 class LogPump:
@@ -51,8 +48,9 @@ class LogPump:
 
     def drain(self, tick: int | None = None, t: float | None = None, *,
               yield_gil: bool = False) -> int:
-        """Copy everything new into the log; returns the samples written. (`tick`, `t` let the
-        executive call it as a task's step.)"""
+        """Copy everything new into the log; returns the samples handed to the writer (kept or
+        dropped). `yield_gil`: release the GIL after each tap's block (the pump thread).
+        (`tick`, `t` let the executive call it as a task's step.)"""
         with self._lock:
             n = self._drain_params()
             for name in self._cursors:
@@ -62,15 +60,12 @@ class LogPump:
                 self.samples[name] += len(r)
                 if self.writer is None or not len(r):
                     continue
-                h = self._handles[name]
-                values = r.values.reshape(len(r), -1)
-                for i in range(len(r)):
-                    if not self.writer.write_sample(h, int(r.ticks[i]), float(r.times[i]),
-                                                    values[i]):
-                        self.dropped += 1
-                    n += 1
-                    if yield_gil and n % _YIELD_EVERY == 0:
-                        time.sleep(0)
+                kept = self.writer.write_samples(self._handles[name], r.ticks, r.times,
+                                                 r.values.reshape(len(r), -1))
+                self.dropped += len(r) - kept
+                n += len(r)
+                if yield_gil:  # let the loop thread in between two taps' blocks
+                    time.sleep(0)
             return n
 
     step = drain  # the executive's task interface: step(tick, t)

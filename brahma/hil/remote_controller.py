@@ -162,7 +162,10 @@ class RemoteController(Block):
         self.codes = np.full(m, ZERO_CODE, dtype=np.int64)  # the codes of the last command
         self.last_tick = -1  # last controller step
         self.tick = -1  # last base tick seen by the hook
-        self._commands = link.subscribe(COMMANDS_TOPIC, DacOut, queue_size=64)
+        # polled by the hook at every tick (no callback thread competing for the GIL); a
+        # synchronous wait (`sync_wait_s`) is woken by the message instead
+        self._commands = link.subscribe(COMMANDS_TOPIC, DacOut, queue_size=64,
+                                        polled=sync_wait_s <= 0)
         self.acks = link.subscribe(ACKS_TOPIC, ParamAck, queue_size=1024)
         self.status = link.subscribe(STATUS_TOPIC, Status, queue_size=64)
         self._remote_taps = [add_tap(n, (), REMOTE_TAP_UNITS[n], REMOTE_TAP_DOC[n])

@@ -10,11 +10,18 @@ data section (header, schemas and channels inside the chunk that first used them
 their message indexes, metadata), then the summary (schemas, channels, statistics, chunk
 indexes, metadata indexes, summary offsets) and the footer with the summary CRC.
 
+Messages go in by blocks: `add_messages` appends N Message records of one channel (equal-size
+payloads, e.g. a numpy structured array of samples) as one numpy array of packed records and
+one `tobytes`, and notes where the block starts; when the chunk closes, each channel's message
+index (log time, offset of every record) is built from those notes with numpy. The bytes are
+those of mcap's `Message.write` and `MessageIndex.write`; `add_message` is the 1-record case.
+
 `sink` is a byte stream with `write(bytes)` and `tell()`; `flush()` calls `sink.flush()`.
 """
 
 from __future__ import annotations
 
+import functools
 import struct
 import tempfile
 import zlib
@@ -23,6 +30,7 @@ from collections.abc import Callable, Mapping
 from typing import Any, Protocol
 
 import lz4.frame
+import numpy as np
 import zstandard
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
@@ -33,8 +41,6 @@ from mcap.records import (
     DataEnd,
     Footer,
     Header,
-    Message,
-    MessageIndex,
     Metadata,
     MetadataIndex,
     Schema,
@@ -45,6 +51,49 @@ from mcap.records import (
 MAGIC = b"\x89MCAP0\r\n"
 _COMPRESSORS: dict[str, Callable[[bytes], bytes]] = {
     "zstd": zstandard.compress, "lz4": lz4.frame.compress, "": bytes}
+# a Message record: opcode, record length, then its content (the length counts the content:
+# channel_id u2, sequence u4, log_time u8, publish_time u8, payload); as mcap's Message.write
+_MESSAGE_FIELDS = [("opcode", "u1"), ("length", "<u8"), ("channel_id", "<u2"),
+                   ("sequence", "<u4"), ("log_time", "<u8"), ("publish_time", "<u8")]
+_MESSAGE_CONTENT = 2 + 4 + 8 + 8  # content bytes before the payload
+_LOG_TIME_AT = 1 + 8 + 2 + 4  # where a Message record holds its log_time
+# a MessageIndex record: opcode, record length, channel_id u2, entries' byte length u4, entries
+_INDEX_HEAD = struct.Struct("<BQHI")
+_INDEX_ENTRY = np.dtype([("log_time", "<u8"), ("offset", "<u8")])
+
+
+@functools.lru_cache(maxsize=256)
+def _message_dtype(payload_size: int) -> np.dtype:
+    """The packed numpy layout of a Message record with a `payload_size`-byte payload."""
+    data = [("data", "u1", (payload_size,))] if payload_size else []
+    return np.dtype(_MESSAGE_FIELDS + data)
+
+
+def _payload_rows(data: np.ndarray | bytes | bytearray | memoryview) -> np.ndarray:
+    """(N, size) uint8 view of N equal-size payloads: the rows (first axis) of an array, or one
+    bytes-like payload."""
+    if isinstance(data, bytes | bytearray | memoryview):
+        n, raw = 1, np.frombuffer(data, np.uint8)
+    else:
+        arr = np.ascontiguousarray(data)
+        if arr.ndim == 0:
+            raise ValueError("payloads: an array with one row per message, or one bytes payload")
+        n, raw = len(arr), np.frombuffer(arr, np.uint8)
+    return raw.reshape(n, raw.size // n if n else 0)
+
+
+def _index_entries(records: bytes, blocks: list[tuple[int, int, int]]) -> np.ndarray:
+    """A channel's message index entries (log_time, offset) in a chunk's `records`, from the
+    (first offset, count, record size) of each block of its messages; the log times are read
+    back from the records (a strided view per block)."""
+    entries = np.empty(sum(n for _, n, _ in blocks), _INDEX_ENTRY)
+    log_times, offsets = entries["log_time"], entries["offset"]
+    i = 0
+    for start, n, size in blocks:
+        log_times[i:i + n] = np.ndarray((n,), "<u8", records, start + _LOG_TIME_AT, (size,))
+        offsets[i:i + n] = np.arange(start, start + n * size, size)
+        i += n
+    return entries
 
 
 class ByteSink(Protocol):
@@ -69,7 +118,9 @@ class McapStreamWriter:
         self._chunk = RecordBuilder()  # the open chunk's records
         self._chunk_messages = 0
         self._chunk_start = self._chunk_end = 0
-        self._message_index: dict[int, list[tuple[int, int]]] = {}
+        # the open chunk's message index: per channel, (first offset, count, record size) of
+        # each block of its messages (`_index_entries` expands them when the chunk closes)
+        self._message_index: dict[int, list[tuple[int, int, int]]] = {}
         self._schemas: dict[int, Schema] = {}
         self._channels: dict[int, Channel] = {}
         self._metadata_index: list[MetadataIndex] = []  # a few per run
@@ -102,20 +153,52 @@ class McapStreamWriter:
 
     def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int,
                     sequence: int = 0) -> None:
+        """One message: `add_messages` with one payload."""
+        self.add_messages(channel_id, log_time, data, publish_time, sequence)
+
+    def add_messages(self, channel_id: int, log_times: int | np.ndarray,
+                     data: np.ndarray | bytes, publish_times: int | np.ndarray | None = None,
+                     sequence: int = 0) -> None:
+        """Append N messages of one channel to the open chunk, in order.
+
+        `data`: the payloads, row i (along the first axis) of an array being message i's (a
+        structured array of samples, an (N, size) uint8 array, ...), or one bytes payload.
+        `log_times`, `publish_times` (default: the log times): ns, one per message or one for
+        all. The chunk closes after the block if it has grown past `chunk_size`."""
+        rows = _payload_rows(data)
+        n = len(rows)
+        if n == 0:
+            return
+        if isinstance(log_times, int):  # one time for all: no numpy reductions
+            lo = hi = log_times
+        else:
+            lo, hi = int(np.min(log_times)), int(np.max(log_times))
+        if lo < 0:
+            raise ValueError(f"log times must be >= 0 ns, got {lo}")
+        rec = np.empty(n, _message_dtype(rows.shape[1]))
+        rec["opcode"] = Opcode.MESSAGE
+        rec["length"] = _MESSAGE_CONTENT + rows.shape[1]
+        rec["channel_id"] = channel_id
+        rec["sequence"] = sequence
+        rec["log_time"] = log_times
+        rec["publish_time"] = log_times if publish_times is None else publish_times
+        if rows.shape[1]:
+            rec["data"] = rows
         if self._messages == 0:
-            self._start_time = log_time
-        self._start_time = min(self._start_time, log_time)
-        self._end_time = max(self._end_time, log_time)
-        self._counts[channel_id] += 1
-        self._messages += 1
+            self._start_time = self._end_time = lo
+        self._start_time = min(self._start_time, lo)
+        self._end_time = max(self._end_time, hi)
+        self._counts[channel_id] += n
+        self._messages += n
         if self._chunk_messages == 0:
-            self._chunk_start = self._chunk_end = log_time
-        self._chunk_start = min(self._chunk_start, log_time)
-        self._chunk_end = max(self._chunk_end, log_time)
-        self._message_index.setdefault(channel_id, []).append((log_time, self._chunk.count))
-        self._chunk_messages += 1
-        Message(channel_id=channel_id, log_time=log_time, data=data, publish_time=publish_time,
-                sequence=sequence).write(self._chunk)
+            self._chunk_start = self._chunk_end = lo
+        self._chunk_start = min(self._chunk_start, lo)
+        self._chunk_end = max(self._chunk_end, hi)
+        self._chunk_messages += n
+        # the block's records start at the chunk's current length (RecordBuilder.count)
+        self._message_index.setdefault(channel_id, []).append(
+            (self._chunk.count, n, rec.itemsize))
+        self._chunk.write(rec.tobytes())
         if self._chunk.count > self._chunk_size:
             self._close_chunk()
 
@@ -149,9 +232,12 @@ class McapStreamWriter:
               uncompressed_size=len(records)).write(self._out)
         chunk_length = self._out.count
         index_offsets = {}
-        for channel_id, entries in self._message_index.items():
+        for channel_id, blocks in self._message_index.items():  # as MessageIndex.write
+            entries = _index_entries(records, blocks)
             index_offsets[channel_id] = chunk_offset + self._out.count
-            MessageIndex(channel_id=channel_id, records=entries).write(self._out)
+            self._out.write(_INDEX_HEAD.pack(Opcode.MESSAGE_INDEX, 2 + 4 + entries.nbytes,
+                                             channel_id, entries.nbytes))
+            self._out.write(entries.tobytes())
         index = ChunkIndex(
             message_start_time=self._chunk_start, message_end_time=self._chunk_end,
             chunk_start_offset=chunk_offset, chunk_length=chunk_length,

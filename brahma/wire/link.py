@@ -58,6 +58,7 @@ _CHUNK = r"[A-Za-z0-9_-]+"
 _TOPIC = re.compile(rf"{_CHUNK}(/{_CHUNK})*")
 _ENDPOINT = re.compile(r"(tcp|udp)/(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9.-]+):(\d{1,5})")
 _INTERNAL = "_link"  # topics of the link itself (ping/pong); not for applications
+_POLL_S = 0.0005  # a polled inbox's wait: how often it looks into the ring
 
 # QoS per kind: a real-time stream drops a message rather than wait for room in the send queue
 # (Zenoh waits 1 ms before dropping; the receiver counts the drop as lost), control traffic
@@ -144,7 +145,14 @@ class Inbox:
     """What one subscription receives: a bounded FIFO (oldest dropped when full, counted), a
     latest-value mailbox, per-sender `LinkStats`, and counts of rejected messages.
 
-    `_receive` runs in Zenoh's thread; everything else is for the reader's side.
+    `_receive` runs in Zenoh's thread; everything else is for the reader's side. A polled
+    inbox (`Link.subscribe(polled=True)`) has no thread: Zenoh keeps the newest `queue_size`
+    samples in its own ring (older ones dropped there, seen as lost by the stream statistics)
+    and the reader's `poll`, `drain`, `latest` and `wait` take them in, in the reader's thread.
+    So a real-time loop reading a fast stream does not share the GIL with a callback thread
+    waking for every message; the latency its statistics show includes the time a message
+    waited in the ring for the read. One reader thread only; `stats` and `snapshot` (any
+    thread) show what was taken in so far.
     """
 
     def __init__(self, topic: str, kind: type[Body] | None, queue_size: int, max_bytes: int,
@@ -162,6 +170,7 @@ class Inbox:
         self._counts = {"overflow": 0, "wrong_kind": 0}
         self._lock = threading.Lock()  # guards creation of streams and the error counts
         self._ready = threading.Event()
+        self._ring: Any = None  # a polled inbox: the Zenoh subscriber holding the ring
 
     # --- Zenoh side
     def _on_sample(self, sample: zenoh.Sample) -> None:
@@ -209,8 +218,20 @@ class Inbox:
             self._last_error = text
 
     # --- reader side
+    @property
+    def polled(self) -> bool:
+        return self._ring is not None
+
+    def _take_in(self) -> None:
+        """A polled inbox: receive what waits in Zenoh's ring (the reader's thread)."""
+        ring = self._ring
+        if ring is not None:
+            while (sample := ring.try_recv()) is not None:
+                self._on_sample(sample)
+
     def poll(self) -> Message | None:
         """The oldest queued message, or None; never blocks."""
+        self._take_in()
         try:
             return self._queue.popleft()
         except IndexError:
@@ -225,6 +246,7 @@ class Inbox:
 
     def latest(self) -> Sample[Message] | None:
         """The newest message (by sequence) and the tick it was written at; not dequeued."""
+        self._take_in()
         return self._mailbox.read()
 
     def wait(self, timeout_s: float) -> Message | None:
@@ -239,7 +261,11 @@ class Inbox:
             if m is not None:
                 return m
             remaining = deadline - time.monotonic()
-            if remaining <= 0 or not self._ready.wait(remaining):
+            if remaining <= 0:
+                return None
+            if self._ring is not None:  # nobody sets `_ready`: look again in a moment
+                time.sleep(min(remaining, _POLL_S))
+            elif not self._ready.wait(remaining):
                 return None
 
     def stats(self, node_id: int) -> LinkStats | None:
@@ -381,19 +407,26 @@ class Link:
     # --- subscribing
     def subscribe(self, topic: str, kind: type[Body] | None = None, *,
                   callback: Callable[[Message], None] | None = None,
-                  queue_size: int | None = None) -> Inbox:
+                  queue_size: int | None = None, polled: bool = False) -> Inbox:
         """An Inbox for `topic`. With `kind`, messages of other kinds are counted and dropped.
-        `callback(msg)` runs in Zenoh's thread after the message is queued: it must not block."""
+        `callback(msg)` runs in Zenoh's thread after the message is queued: it must not block.
+        `polled`: no thread; the reader takes the messages in (`Inbox`), no callback."""
+        if polled and callback is not None:
+            raise ConfigError(f"topic {topic!r}: a polled inbox has no callback (no thread "
+                              "runs it)")
         return self._subscribe(_topic(topic), kind, queue_size or self.config.queue_size,
-                               callback)
+                               callback, polled)
 
     def _subscribe(self, topic: str, kind: type[Body] | None, queue_size: int,
-                   callback: Callable[[Message], None] | None) -> Inbox:
+                   callback: Callable[[Message], None] | None, polled: bool = False) -> Inbox:
         inbox = Inbox(topic, kind, queue_size, self.config.max_message_bytes, callback,
                       self._clock)
         with self._lock:
             self._check_open()
-            sub = self._session.declare_subscriber(self.config.key(topic), inbox._on_sample)
+            handler = zenoh.handlers.RingChannel(queue_size) if polled else inbox._on_sample
+            sub = self._session.declare_subscriber(self.config.key(topic), handler)
+            if polled:
+                inbox._ring = sub
             self._inboxes.append(inbox)
             self._entities.append(sub)
         return inbox

@@ -230,3 +230,32 @@ def test_close_is_clean_and_idempotent(pair):
         a.subscribe("dac")
     assert inbox.poll() is None
     assert until(lambda: b.peers() == [])  # b saw a leave
+
+
+def test_a_polled_inbox_takes_messages_in_on_the_readers_side_without_a_thread(pair):
+    import threading
+    a, b = pair
+    before = threading.active_count()
+    inbox = a.subscribe("dac", DacOut, polled=True, queue_size=8)
+    assert inbox.polled and threading.active_count() == before  # no callback thread
+    assert b.wait_for_subscribers("dac", DEADLINE_S)
+    sent = [b.publish("dac", DacOut((k,)), tick=k) for k in range(3)]
+    got = collect(inbox, 3)
+    assert got == sent
+    assert inbox.latest().value.seq == 2 and inbox.poll() is None
+    # nobody reads for a while: Zenoh's ring keeps the newest 8, the older ones are lost
+    for k in range(3, 23):
+        b.publish("dac", DacOut((k,)), tick=k)
+    time.sleep(0.5)
+    assert inbox.stats(2).delivered == 3  # nothing taken in until the reader reads
+    got = [m.seq for m in inbox.drain()]  # (a loaded machine may drop a frame in transit)
+    assert 0 < len(got) <= 8 and got == sorted(got) and got[-1] == 22 and got[0] >= 15
+    st = inbox.stats(2)
+    assert st.delivered == 3 + len(got) and st.lost == 23 - st.delivered
+    assert inbox.wait(0.05) is None  # waits, then nothing
+
+
+def test_a_polled_inbox_has_no_callback(pair):
+    a, _ = pair
+    with pytest.raises(ConfigError, match="polled inbox has no callback"):
+        a.subscribe("dac", DacOut, polled=True, callback=lambda m: None)

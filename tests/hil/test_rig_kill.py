@@ -85,8 +85,11 @@ def test_kill_controller_node_target_watchdog_holds_0v(tmp_path):
 
 def test_kill_device_node_stale_stream_safe_state(tmp_path):
     # degrade, and a stale limit of 200 ms: a loaded machine may starve the device (or the
-    # controller) for tens of ms, which must not end the run before the kill
-    launcher = launch("hybrid", tmp_path, 20.0, degrade=True, stale_after=200)
+    # controller) for tens of ms, which must not end the run before the kill; no lag guard:
+    # on a machine where the target runs behind real time (CI's did, throughout) the guard
+    # would hold 0 V from the first 100 ms of lag on and the device would never move. What is
+    # tested here is the device's stale stream; the lag guard has its own tests
+    launcher = launch("hybrid", tmp_path, 20.0, degrade=True, stale_after=200, max_lag_s=0.0)
     try:
         k0 = running_tick(launcher, 1500)  # 1 s after the step at 0.5 s: the device has moved
         kill_process(launcher.nodes["device_IV_theta5"], signal.SIGKILL)

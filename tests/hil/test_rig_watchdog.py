@@ -157,7 +157,7 @@ class FakeLink:
         self.inboxes: dict[str, FakeInbox] = {}
         self.sent: list[tuple[str, Any, int]] = []
 
-    def subscribe(self, topic, kind=None, *, callback=None, queue_size=None):
+    def subscribe(self, topic, kind=None, *, callback=None, queue_size=None, polled=False):
         return self.inboxes.setdefault(topic, FakeInbox())
 
     def publish(self, topic, body, *, tick):
