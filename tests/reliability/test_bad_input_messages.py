@@ -144,8 +144,14 @@ def test_bad_messages_into_the_target_side_sensor_inbox_are_counted(device, reco
     for data, _ in BAD.values():
         sender.publish_raw(topic, data)
     want = expected_counts(BAD, 1)
-    assert wait_for(lambda: {k: {**inbox.errors, "wrong_kind": inbox.snapshot()[
-        "wrong_kind"]}.get(k, 0) for k in want} == want)
+
+    def counted():  # a polled inbox (a free device's stream) counts what a read takes in
+        inbox.latest()
+        return {k: {**inbox.errors, "wrong_kind": inbox.snapshot()["wrong_kind"]}.get(k, 0)
+                for k in want}
+
+    assert inbox.polled
+    assert wait_for(lambda: counted() == want)
     for _ in range(50):  # reads go on, fresh every time: the device's samples still flow
         device.dac.write(1.0, 0)
         device.quad.read_counts(0)
