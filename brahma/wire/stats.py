@@ -13,6 +13,7 @@ from __future__ import annotations
 import enum
 import threading
 from collections import deque
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -79,12 +80,29 @@ class LatencyRecorder:
 
     def summary(self) -> dict[str, Any]:
         """count, and min/mean/p50/p90/p99/p99.9/max in seconds (None without samples)."""
+        return self.frozen().summary()
+
+    def frozen(self) -> _LatencySnapshot:
+        """The figures as of now (a copy: cheap, for under a writer's lock; `summary` of it
+        does the sorting outside the lock)."""
+        return _LatencySnapshot(self.count, self._min, self._max, self._sum, self.samples_ns())
+
+
+@dataclass(frozen=True)
+class _LatencySnapshot:
+    count: int
+    min_ns: int
+    max_ns: int
+    sum_ns: int
+    samples: np.ndarray
+
+    def summary(self) -> dict[str, Any]:
         out: dict[str, Any] = {"count": self.count}
         keys = ("min_s", "mean_s", "p50_s", "p90_s", "p99_s", "p999_s", "max_s")
         if self.count == 0:
             return out | dict.fromkeys(keys)
-        p50, p90, p99, p999 = np.percentile(self.samples_ns(), [50, 90, 99, 99.9])
-        values = (self._min, self._sum / self.count, p50, p90, p99, p999, self._max)
+        p50, p90, p99, p999 = np.percentile(self.samples, [50, 90, 99, 99.9])
+        values = (self.min_ns, self.sum_ns / self.count, p50, p90, p99, p999, self.max_ns)
         return out | {k: float(v) * 1e-9 for k, v in zip(keys, values, strict=True)}
 
 
@@ -160,9 +178,13 @@ class LinkStats:
             self._missing.discard(self._missing_order.popleft())  # stays counted as lost
 
     def snapshot(self) -> dict[str, Any]:
-        """Counters and the one-way latency summary, JSON-ready."""
+        """Counters and the one-way latency summary, JSON-ready. The lock is held only to
+        copy: the percentiles are computed outside it, so the delivering thread (a real-time
+        servo's) never waits for them (it waited 12-26 ms once: numpy's first percentile call
+        imports numpy.ma, the controller node's start-up watchdog trip)."""
         with self._lock:
-            return {"received": self.received, "delivered": self.delivered, "lost": self.lost,
-                    "duplicates": self.duplicates, "reordered": self.reordered,
-                    "stale": self.stale, "restarts": self.restarts, "last_seq": self.last_seq,
-                    "latency": self.latency.summary()}
+            out = {"received": self.received, "delivered": self.delivered, "lost": self.lost,
+                   "duplicates": self.duplicates, "reordered": self.reordered,
+                   "stale": self.stale, "restarts": self.restarts, "last_seq": self.last_seq}
+            latency = self.latency.frozen()
+        return out | {"latency": latency.summary()}

@@ -106,3 +106,24 @@ def test_bad_sizes_are_refused():
         LinkStats(window=0)
     with pytest.raises(ValueError):
         LatencyRecorder(capacity=0)
+
+
+def test_snapshot_computes_the_percentiles_outside_the_writers_lock(monkeypatch):
+    # the controller node's start-up watchdog trip: its report thread held this lock through
+    # numpy's first percentile call (12-26 ms), and the servo thread's record() waited
+    import brahma.wire.stats as stats_module
+
+    s = LinkStats()
+    for seq in range(10):
+        s.record(seq, 1_000, 1_000 + 10 * seq)
+    held = []
+    real = stats_module.np.percentile
+
+    def percentile(*args, **kwargs):
+        held.append(s._lock.locked())
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(stats_module.np, "percentile", percentile)
+    snap = s.snapshot()
+    assert held == [False]
+    assert snap["latency"]["count"] == 10 and snap["latency"]["max_s"] == pytest.approx(90e-9)
