@@ -1,4 +1,4 @@
-"""Bench of the device node (brahma.hil.device_model / device_node, brahma.hil.device_board).
+"""Bench of the device node (brahma.io.sim.bench_motor / device_node, brahma.hil.device_board).
 
 Run: .venv/bin/python bench/bench_device.py [--seconds 5] [--frames 2000]   (prints tables)
 
@@ -21,9 +21,9 @@ import time
 
 import numpy as np
 
-from brahma.hil import device_model as dm
 from brahma.hil.device_board import COMMAND_TOPIC, DeviceDac, DeviceQuadrature, sensors_topic
 from brahma.io.codes import volts_to_code
+from brahma.io.sim import bench_motor as dm
 from brahma.wire.link import Link, free_local_port
 from brahma.wire.schema import Command, CommandCode
 

@@ -138,8 +138,8 @@ class RigPlan:
 
 def device_substep_s(joint: str, hand: Path | None = None) -> float:
     """The largest of 100, 50, 25, 12.5 us that the device model accepts for the finger load of
-    `joint` (a light distal link makes the coupling mode fast: `brahma.hil.device_model`)."""
-    from brahma.hil import device_model as dm
+    `joint` (a light distal link makes the coupling mode fast: `brahma.io.sim.bench_motor`)."""
+    from brahma.io.sim import bench_motor as dm
     from brahma.model.params import load_hand
 
     finger, _, theta = joint.partition("_")

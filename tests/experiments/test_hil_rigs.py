@@ -19,8 +19,8 @@ from brahma.experiments.hil.finger import (
 from brahma.experiments.hil.motor import run_motor_rig
 from brahma.experiments.hil.rig import rig_scenario
 from brahma.experiments.hil.signals import test_signals as make_signals
-from brahma.hil import device_model as dm
 from brahma.hil.target import Target, TargetOptions
+from brahma.io.sim import bench_motor as dm
 from brahma.logs import read_signals
 from brahma.model.params import load_hand
 

@@ -1,8 +1,8 @@
 """A device model stepped in the test's own process, as a device node steps it in lockstep:
 what the node's replies to a course of DAC codes must be."""
 
-from brahma.hil import device_model as dm
 from brahma.io.counter import to_signed
+from brahma.io.sim import bench_motor as dm
 
 
 def replies_for(model: dm.DeviceModel, state: dm.DeviceState, codes: list[int],

@@ -9,7 +9,6 @@ import time
 
 import pytest
 
-from brahma.hil import device_model as dm
 from brahma.hil.device_board import (
     COMMAND_TOPIC,
     DeviceCode,
@@ -20,6 +19,7 @@ from brahma.hil.device_board import (
 )
 from brahma.hil.nodes.device import DeviceNode, NodeConfig
 from brahma.io import DacBoard, DriverConfigError, LifecycleState, QuadratureBoard
+from brahma.io.sim import bench_motor as dm
 from brahma.wire.link import Link, free_local_port
 from brahma.wire.schema import Command, CommandCode, NodeState
 

@@ -16,7 +16,6 @@ import pytest
 from helpers.device_replay import replies_for
 
 from brahma.errors import ConfigError
-from brahma.hil import device_model as dm
 from brahma.hil.device_board import (
     COMMAND_TOPIC,
     DAC_TOPIC,
@@ -27,6 +26,7 @@ from brahma.hil.device_board import (
 )
 from brahma.hil.nodes.device import DeviceNode, NodeConfig
 from brahma.io.codes import volts_to_code
+from brahma.io.sim import bench_motor as dm
 from brahma.wire.link import Link, free_local_port
 from brahma.wire.schema import Command, CommandCode, DacOut, NodeState, SensorsIn
 

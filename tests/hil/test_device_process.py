@@ -13,10 +13,10 @@ import pytest
 from helpers.device_process import DeviceNodeProcess
 from helpers.device_replay import replies_for
 
-from brahma.hil import device_model as dm
 from brahma.hil.device_board import DeviceCode, StaleStreamError, sensors_topic
 from brahma.host import cli
 from brahma.io.codes import volts_to_code
+from brahma.io.sim import bench_motor as dm
 from brahma.wire.link import Link, free_local_port
 from brahma.wire.schema import FLAG_SIMULATED, NodeState, SensorsIn
 

@@ -12,8 +12,8 @@ import json
 import sys
 import threading
 
-from brahma.hil import device_model as dm
 from brahma.hil.nodes.device import DeviceNode, NodeConfig
+from brahma.io.sim import bench_motor as dm
 from brahma.wire.faults import FaultyLink
 
 

@@ -28,7 +28,6 @@ from typing import Any
 
 import numpy as np
 
-from brahma.hil import device_model as dm
 from brahma.hil.defaults import BASE_PERIOD_S
 from brahma.hil.device_board import COMMAND_TOPIC, sensors_topic
 from brahma.hil.nodes.device import build_axes
@@ -36,6 +35,7 @@ from brahma.hil.plan import ChannelPlan, DevicePlan
 from brahma.hil.rig_boards import RigBoardSet
 from brahma.hil.spawn import ChildProcess
 from brahma.io.encoder import EncoderModel
+from brahma.io.sim import bench_motor as dm
 from brahma.model.params import HandModel
 from brahma.rt import RtSettings
 from brahma.rt.rtsetup import apply_thread, restore_thread

@@ -1,5 +1,5 @@
 """H2's explanation: the device's closed loop replayed in this process (the same model functions
-the node runs, `brahma.hil.device_model`), and device models that differ from the nominal one in
+the node runs, `brahma.io.sim.bench_motor`), and device models that differ from the nominal one in
 one respect only, to say how much of the simulated-vs-physical difference each one makes.
 
 In lockstep the node is deterministic, so the replica of the full unit must reproduce the node's
@@ -14,8 +14,8 @@ from collections.abc import Callable
 import numpy as np
 
 from brahma.control.appendix_c import AppendixCServo
-from brahma.hil import device_model as dm
 from brahma.io.codes import IP_BIPOLAR_10V_12BIT
+from brahma.io.sim import bench_motor as dm
 
 
 def replica(model: dm.DeviceModel, reference: Callable[[float], float], n_samples: int,

@@ -21,8 +21,8 @@ from brahma.experiments.hil.device import DeviceSpec
 from brahma.experiments.hil.device_replica import one_difference_models, replica
 from brahma.experiments.hil.motor import H, MotorRun, run_motor_rig
 from brahma.experiments.output import ExperimentOutput
-from brahma.hil import device_model as dm
 from brahma.hil.phase_lag import cross_correlation_lag, rms
+from brahma.io.sim import bench_motor as dm
 from brahma.model.params import HandModel
 
 TS = 0.004

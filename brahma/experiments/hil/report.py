@@ -455,7 +455,7 @@ def limits(out: ExperimentOutput) -> None:
         "## Limits\n\n"
         "- The \"physical\" motor is the device node's model, not a motor: H2's agreement and "
         "H4's lags are those of a stand-in whose differences from the plant were chosen "
-        "(`brahma.hil.device_model` unit bench-1), not measured on the thesis's RE 25.\n"
+        "(`brahma.io.sim.bench_motor` unit bench-1), not measured on the thesis's RE 25.\n"
         "- The target is a Python executive on a shared 2-core machine without a real-time "
         "kernel; the separate-task numbers (thread race, sample ages) change from run to run "
         "and are reported, not asserted. The synchronous numbers do not: the lockstep runs "

@@ -58,7 +58,6 @@ from typing import Any, TextIO
 import zenoh
 
 from brahma.errors import ConfigError
-from brahma.hil import device_model as dm
 from brahma.hil.device_board import (
     COMMAND_TOPIC,
     DAC_TOPIC,
@@ -71,6 +70,7 @@ from brahma.hil.device_board import (
 from brahma.hil.plan import DevicePlan, plan_main
 from brahma.io.counter import to_signed
 from brahma.io.dac import DacBoard
+from brahma.io.sim import bench_motor as dm
 from brahma.model.params import HandModel, load_hand
 from brahma.rt.rtsetup import apply_node_rt
 from brahma.rt.signals import stop_on_signals

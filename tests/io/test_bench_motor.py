@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from brahma.errors import ConfigError
-from brahma.hil import device_model as dm
 from brahma.io.codes import IP_BIPOLAR_10V_12BIT, volts_to_code
 from brahma.io.errors import ValueRangeError
+from brahma.io.sim import bench_motor as dm
 from brahma.model.params import load_hand
 
 HAND = load_hand()

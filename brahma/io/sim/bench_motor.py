@@ -1,4 +1,5 @@
-"""The device node's "physical" actuator: one Maxon DC motor with gearhead, encoder and a load,
+"""The bench motor, the "physical" actuator a device node plays (`brahma.hil.nodes.device`; as a
+block, `brahma.blocks.bench_motor`): one Maxon DC motor with gearhead, encoder and a load,
 of higher fidelity than the plant's drive model (spec §0 hybrid HIL, §3, §7 H2/H4; thesis
 Fig. 5.24-5.26). It stands in for the real motor on the bench, so it has what the plant omits:
 
