@@ -8,7 +8,7 @@ from helpers.import_graph import Import, import_cycles, layer_violations, ranks,
 PACKAGE = Path(__file__).resolve().parents[1] / "brahma"
 
 # Lowest first; a tuple is one rank whose layers may not import each other. "base" is
-# brahma/__init__.py, errors.py and files.py. blocks and codegen may not exist yet.
+# brahma/__init__.py, errors.py, files.py and rates.py. blocks and codegen may not exist yet.
 ORDER = ("base", "model", ("control", "sim"), "rt", "io", "logs", "blocks", "codegen", "wire",
          "hil", "experiments", "host")
 RANK = ranks(ORDER)

@@ -32,12 +32,14 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
+from brahma.rates import CONTROLLER_PERIOD_S
+
 
 @dataclass(frozen=True)
 class AppendixCParameters:
     """The constants printed in the Appendix C source."""
 
-    Ts: float = 0.004  # s
+    Ts: float = CONTROLLER_PERIOD_S  # s (the listing's 0.004)
     k_int: float = 9.9  # V/(rad·s), on ∫e
     k_x1: float = 1.34  # on x1 = c_inv·ω
     k_x2: float = -2834.0  # on x2 = c_inv·θ

@@ -4,13 +4,17 @@ its own rates ([rates]) and watchdog ([link]); these are what holds without one.
 
 from __future__ import annotations
 
-BASE_RATE_HZ = 1000.0  # plant and boards: 1 kHz (spec §5.3)
-CONTROLLER_DIVISOR = 4  # the controller every 4th base tick: 250 Hz, Ts = 4 ms (Appendix C)
-BASE_PERIOD_S = 1.0 / BASE_RATE_HZ
-CONTROLLER_PERIOD_S = CONTROLLER_DIVISOR / BASE_RATE_HZ
+from brahma.rates import (  # noqa: F401  (the rig's rates are the thesis's)
+    BASE_PERIOD_S,
+    BASE_RATE_HZ,
+    CONTROLLER_DIVISOR,
+    CONTROLLER_PERIOD_S,
+)
 
 WATCHDOG_PERIODS = 2  # controller periods without a command before 0 V (rig [link])
 MAX_LAG_S = 0.1  # a tick this far behind real time: 0 V (`watchdog.LagGuard`)
+FIRST_COMMAND_S = 2.0  # the watchdog's allowance for the controller node's first command
+STALE_AFTER = 50  # reads (and base periods) without a device sample: a stale stream
 READY_TIMEOUT_S = 60.0  # how long a node may take to come up (READY)
 STOP_GRACE_S = 5.0  # between the steps of a node's stop (its end, SIGINT, SIGTERM, SIGKILL)
 

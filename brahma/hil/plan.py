@@ -26,8 +26,10 @@ from brahma.hil.defaults import (
     BASE_PERIOD_S,
     CONTROLLER_ID,
     DEVICE_MODES,
+    FIRST_COMMAND_S,
     MAX_LAG_S,
     READY_TIMEOUT_S,
+    STALE_AFTER,
     STOP_GRACE_S,
     TARGET_ID,
 )
@@ -63,10 +65,10 @@ class TargetPlan(Plan):
     realtime: bool = True  # False: as fast as possible (needs duration_s)
     rt: bool = True  # real-time settings (SCHED_FIFO, mlockall)
     sync_wait_s: float = 0.0  # a controller tick waits this long for its command (0: none)
-    first_command_s: float = 2.0  # the watchdog's allowance for the first command
+    first_command_s: float = FIRST_COMMAND_S  # the watchdog's allowance for the first command
     max_lag_s: float = MAX_LAG_S  # a tick this far behind real time: 0 V (0: no guard)
     device_mode: str = "free"  # device nodes on their own clock, or "lockstep"
-    stale_after: int = 50  # on-time reads without a device sample: a stale stream
+    stale_after: int = STALE_AFTER  # reads and base periods without a device sample: stale
     link_priority: int | None = 50  # SCHED_FIFO of the link's threads with rt (None: normal)
     status_every_s: float = 2.0  # a status line on stderr this often (0: none)
     ready_timeout_s: float = READY_TIMEOUT_S  # for every node to answer

@@ -45,6 +45,7 @@ from brahma.blocks.block import Block, Context
 from brahma.blocks.reference import reference_param_specs
 from brahma.blocks.servo import declare_servo_ports
 from brahma.errors import ConfigError
+from brahma.hil.defaults import FIRST_COMMAND_S, MAX_LAG_S
 from brahma.hil.device_board import COMMAND_TOPIC
 from brahma.hil.rig_boards import ZERO_CODE, RigBoardSet
 from brahma.hil.watchdog import (
@@ -125,8 +126,8 @@ class RemoteController(Block):
                  *, joint_names: tuple[str, ...], initial: Mapping[str, Any],
                  controller_node: int, divisor: int,
                  base_period_s: float, watchdog_periods: int, policy: str = "stop",
-                 sync_wait_s: float = 0.0, first_command_s: float = 2.0,
-                 lateness: TickLateness | None = None, max_lag_s: float = 0.1,
+                 sync_wait_s: float = 0.0, first_command_s: float = FIRST_COMMAND_S,
+                 lateness: TickLateness | None = None, max_lag_s: float = MAX_LAG_S,
                  name: str = "controller") -> None:
         super().__init__(name, divisor)
         declare_servo_ports(  # the servo's parameters (relayed to the node's) and ports

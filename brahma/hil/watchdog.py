@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from brahma.errors import BrahmaError, ConfigError
+from brahma.rates import BASE_PERIOD_S
 from brahma.rt.timing import now_ns
 
 POLICIES = ("stop", "degrade")
@@ -63,7 +64,7 @@ class CommandWatchdog:
     command was applied. After a trip only `fed` re-arms it (the degrade policy)."""
 
     def __init__(self, periods: int, divisor: int, first_command_ticks: int,
-                 base_period_s: float = 1e-3, hard_limit_s: float | None = None) -> None:
+                 base_period_s: float = BASE_PERIOD_S, hard_limit_s: float | None = None) -> None:
         if periods < 1 or divisor < 1 or first_command_ticks < 1:
             raise ConfigError(f"watchdog: periods, divisor and first_command_ticks must be "
                               f">= 1, got {periods}, {divisor}, {first_command_ticks}")

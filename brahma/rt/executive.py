@@ -22,6 +22,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Literal
 
+from brahma.rates import BASE_RATE_HZ
 from brahma.rt.loops import BoundaryHook, LoopConfig, RunState, sync_loop, task_loop
 from brahma.rt.params import ParamServer
 from brahma.rt.result import FaultInfo, RunResult, RunStatus, TaskReport
@@ -57,7 +58,7 @@ class ExecutiveConfig:
     join_timeout_s: how long to wait for task threads to stop before reporting a fault.
     """
 
-    base_rate_hz: float = 1000.0
+    base_rate_hz: float = BASE_RATE_HZ
     mode: Mode = "synchronous"
     realtime: bool = True
     overrun: OverrunPolicy = field(default_factory=OverrunPolicy)

@@ -16,7 +16,7 @@ from pathlib import Path
 
 ROOT = "brahma"
 TOP_LAYER = "base"  # brahma/__init__.py and TOP_MODULES: below every package
-TOP_MODULES = ("errors", "files")  # brahma/errors.py, brahma/files.py
+TOP_MODULES = ("errors", "files", "rates")  # brahma/errors.py, files.py, rates.py
 
 
 @dataclass(frozen=True)

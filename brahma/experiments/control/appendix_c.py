@@ -26,9 +26,10 @@ from brahma.experiments.control.setup import Reference
 from brahma.model import actuators as act
 from brahma.model import plant as pl
 from brahma.model.params import HandModel
+from brahma.rates import CONTROLLER_PERIOD_S
 from brahma.sim.integrators import make_integrator, zoh_matrices
 
-TS = 0.004  # s
+TS = CONTROLLER_PERIOD_S  # s
 DURATION = 4.0  # s
 AMPLITUDE = 15.0  # rad at the motor shaft
 OMEGA = 5.0  # rad/s

@@ -56,11 +56,12 @@ from brahma.experiments.control.sim import (
     simulate_linear,
 )
 from brahma.experiments.output import ExperimentOutput
+from brahma.rates import CONTROLLER_PERIOD_S
 from brahma.sim.integrators import zoh_matrices
 
 DT = 1e-3  # s, output grid of the continuous runs
 DT_MOVE = 5e-4  # s, grid of the fastest-duration search and its runs
-TS = 0.004  # s, the discrete servo (Appendix C's generated code)
+TS = CONTROLLER_PERIOD_S  # s, the discrete servo (Appendix C's generated code)
 FIGURE_SCENARIOS = ("step", "pulse", "sine", "grasp")
 SET_NAMES = ("set1", "set2", "set3")
 ANTI_WINDUP = ("conditional", "back_calculation")

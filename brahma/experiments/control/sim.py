@@ -24,6 +24,7 @@ from brahma.errors import ConfigError
 from brahma.experiments.control.setup import ControlSetup, Reference
 from brahma.model import actuators as act
 from brahma.model import plant as pl
+from brahma.rates import CONTROLLER_PERIOD_S
 from brahma.sim.integrators import make_integrator
 from brahma.sim.scenario import run_bdf
 
@@ -149,7 +150,7 @@ def simulate_bdf(setup: ControlSetup, eig_set: str, reference: Reference, t: np.
 
 
 def simulate_discrete(setup: ControlSetup, eig_set: str, reference: Reference, t_final: float,
-                      *, Ts: float = 0.004, u_max: float = np.inf,
+                      *, Ts: float = CONTROLLER_PERIOD_S, u_max: float = np.inf,
                       anti_windup: AntiWindup = "none", method: str = "rk4",
                       substeps: int = 4, label: str | None = None) -> ClosedLoopRun:
     """The discrete servo (forward-Euler integrators, `ServoController.step`) at Ts, its

@@ -48,10 +48,11 @@ from brahma.hil.scenario import Scenario
 from brahma.hil.target import Target, TargetOptions, TargetResult
 from brahma.io.encoder import EncoderModel
 from brahma.model.params import HandModel
+from brahma.rates import BASE_RATE_HZ, CONTROLLER_DIVISOR
 from brahma.rt import LagSummary, OverrunPolicy, RtSettings, RunResult
 
-BASE_HZ = 1000.0
-DIVISOR = 4
+BASE_HZ = BASE_RATE_HZ
+DIVISOR = CONTROLLER_DIVISOR
 H = 1.0 / BASE_HZ
 FINGER = "IV"
 PHYSICAL = "IV_theta5"

@@ -24,8 +24,9 @@ from brahma.experiments.output import ExperimentOutput
 from brahma.hil.phase_lag import cross_correlation_lag, rms
 from brahma.io.sim import bench_motor as dm
 from brahma.model.params import HandModel
+from brahma.rates import CONTROLLER_PERIOD_S
 
-TS = 0.004
+TS = CONTROLLER_PERIOD_S
 MAX_LAG_S = 0.3
 REFERENCE_TITLES = {"sine": "half-wave sine, 15 rad, 5 rad/s",
                     "pulse": "pulse, 15 rad, period 2 s"}

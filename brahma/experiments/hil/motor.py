@@ -43,9 +43,10 @@ from brahma.experiments.hil.probe import DeviceProbe
 from brahma.io.encoder import EncoderModel
 from brahma.model.actuators import Drive
 from brahma.model.params import HandModel
+from brahma.rates import BASE_RATE_HZ
 from brahma.rt import ExecutiveConfig, LagSummary, OverrunPolicy, RtSettings, RunResult
 
-BASE_HZ = 1000.0
+BASE_HZ = BASE_RATE_HZ
 H = 1.0 / BASE_HZ
 DIVISOR = 4  # controller every 4th tick: Ts = 4 ms (Appendix C)
 TAPS = {"theta": ("motor", "motor_angle"),

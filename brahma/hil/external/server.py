@@ -60,6 +60,7 @@ from brahma.hil.external.protocol import (
     decode_body,
     encode_body,
 )
+from brahma.rates import BASE_RATE_HZ
 from brahma.rt.params import ParameterError, ParamServer
 from brahma.rt.taps import TapSet
 from brahma.rt.threads import NamedThread
@@ -169,7 +170,7 @@ class ExternalModeServer:
 
     def __init__(self, link_or_endpoints: Link | str | Sequence[str], params: ParamServer,
                  taps: TapSet, control: RunControl, token: str, *, stream_hz: float = 25.0,
-                 report_hz: float = 5.0, base_rate_hz: float = 1000.0, rig: str = "default",
+                 report_hz: float = 5.0, base_rate_hz: float = BASE_RATE_HZ, rig: str = "default",
                  node_id: int = SERVER_NODE, signal_rates: Mapping[str, float] | None = None,
                  allow_remote: bool = False,
                  apply_timeout_s: float = 1.0, max_streams: int = 8,
