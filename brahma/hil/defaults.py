@@ -12,6 +12,10 @@ from brahma.rates import (  # noqa: F401  (the rig's rates are the thesis's)
 )
 
 WATCHDOG_PERIODS = 2  # controller periods without a command before 0 V (rig [link])
+# stop policy: the run halts after this many more periods without a command (rig [link]
+# halt_periods). 5 periods, 20 ms: this 2-core VM's native 1 kHz loop was woken more than 8 ms
+# late in 5 of 6 one-minute windows, but a stall beyond 28 ms (W + N) was not seen (issue 12)
+HALT_PERIODS = 5
 MAX_LAG_S = 0.1  # a tick this far behind real time: 0 V (`watchdog.LagGuard`)
 FIRST_COMMAND_S = 2.0  # the watchdog's allowance for the controller node's first command
 STALE_AFTER = 50  # reads (and base periods) without a device sample: a stale stream

@@ -29,6 +29,11 @@ Watchdog (`CommandWatchdog`, rule in docs/rig.md): with W = rig.watchdog_periods
 controller divisor, the outputs go to 0 V at the W D-th on-time base tick after the tick a the
 newest command was applied at: at a + W D, W controller periods after the last command took
 effect, unless the target itself ran late in between (those ticks are not the controller's).
+Policies: "stop" (the default) holds 0 V from the trip until commands return, and halts the
+run as a fault if none came for `halt_periods` N more periods (at a + (W + N) D: a dead
+controller, not a slow machine); "degrade" holds until commands return, never halting (for
+experiments, reported as such). No first command within `first_command_s`, or the target more
+than `max_lag_s` behind real time, halts at once under "stop".
 """
 
 from __future__ import annotations
@@ -45,7 +50,7 @@ from brahma.blocks.block import Block, Context
 from brahma.blocks.reference import reference_param_specs
 from brahma.blocks.servo import declare_servo_ports
 from brahma.errors import ConfigError
-from brahma.hil.defaults import FIRST_COMMAND_S, MAX_LAG_S
+from brahma.hil.defaults import FIRST_COMMAND_S, HALT_PERIODS, MAX_LAG_S
 from brahma.hil.device_board import COMMAND_TOPIC
 from brahma.hil.rig_boards import ZERO_CODE, RigBoardSet
 from brahma.hil.watchdog import (
@@ -128,7 +133,7 @@ class RemoteController(Block):
                  base_period_s: float, watchdog_periods: int, policy: str = "stop",
                  sync_wait_s: float = 0.0, first_command_s: float = FIRST_COMMAND_S,
                  lateness: TickLateness | None = None, max_lag_s: float = MAX_LAG_S,
-                 name: str = "controller") -> None:
+                 halt_periods: int = HALT_PERIODS, name: str = "controller") -> None:
         super().__init__(name, divisor)
         declare_servo_ports(  # the servo's parameters (relayed to the node's) and ports
             self, joint_names, initial,
@@ -151,7 +156,9 @@ class RemoteController(Block):
         self.lateness = lateness or TickLateness(base_period_s)
         self.watchdog = CommandWatchdog(  # no real-time limit in a run that is not real time
             watchdog_periods, divisor, max(1, round(first_command_s / base_period_s)),
-            base_period_s, None if self.lateness.realtime else float("inf"))
+            base_period_s, None if self.lateness.realtime else float("inf"),
+            halt_periods=halt_periods if policy == "stop" else None)
+        self.halt_periods = halt_periods
         self.lag = LagGuard(max_lag_s)
         self.rad_per_count = encoder.rad_per_count / encoder.gear_ratio  # joint side
         self._unwrap = CountsUnwrapper(m)
@@ -197,6 +204,8 @@ class RemoteController(Block):
         event = self.watchdog.check(tick, self.lateness(tick), now_ns())
         if event is not None:
             self._trip(event)
+        halt = event is not None and (event.kind == "halt" or (
+            event.kind == "no_first_command" and self.policy == "stop"))
         lag = self.lag.check(self.lateness.lag_ns) if self.lateness.realtime else None
         if lag is not None:
             self._lag_event(lag, tick)
@@ -205,7 +214,7 @@ class RemoteController(Block):
         t = tick * self.base_period_s
         self._remote_taps[0].write(tick, t, float(self.watchdog.command_tick))
         self._remote_taps[1].write(tick, t, held)
-        if event is not None and self.policy == "stop":
+        if halt:
             raise WatchdogTripError(self._describe(event))
         if lag == "lag" and self.policy == "stop":
             raise RealtimeLostError(self.events[-1]["text"])
@@ -215,7 +224,7 @@ class RemoteController(Block):
         if len(codes) != self.m:
             self.counts["bad_commands"] += 1
             return
-        if self.watchdog.tripped and self.policy == "stop":
+        if self.watchdog.halted:
             return
         arrival = now_ns()
         sent = self._sent.pop(msg.tick, None)
@@ -237,8 +246,13 @@ class RemoteController(Block):
     def _trip(self, event: WatchdogEvent) -> None:
         self.boards.inhibit("watchdog")
         self.boards.enforce()
-        action = ("outputs at 0 V; the run stops" if self.policy == "stop" else
-                  "outputs at 0 V until commands return")
+        if event.kind == "halt" or (event.kind == "no_first_command" and self.policy == "stop"):
+            action = "outputs at 0 V; the run stops"
+        elif self.policy == "stop":
+            action = (f"outputs at 0 V until commands return; the run stops if none comes "
+                      f"within {self.halt_periods} more controller periods")
+        else:
+            action = "outputs at 0 V until commands return"
         self._record(event.as_dict() | {"policy": self.policy, "action": action,
                                         "text": self._describe(event)})
 
@@ -265,6 +279,12 @@ class RemoteController(Block):
             return (f"watchdog: no command from the controller node (node "
                     f"{self.controller_node}) within {self.watchdog.first_command_ticks} ticks "
                     f"of the start; outputs at 0 V from tick {e.tick}")
+        if e.kind == "halt":
+            return (f"watchdog: no command from the controller node (node "
+                    f"{self.controller_node}) for {W + self.halt_periods} controller periods "
+                    f"(W {W} + halt {self.halt_periods}): the last one (tick {e.command_tick}) "
+                    f"was applied at tick {e.applied_tick}; the run stops at tick {e.tick}, "
+                    f"outputs at 0 V")
         return (f"watchdog: no command from the controller node (node {self.controller_node}) "
                 f"for {W} controller periods: the last one (tick {e.command_tick}) was applied "
                 f"at tick {e.applied_tick}; outputs at 0 V from tick {e.tick}")

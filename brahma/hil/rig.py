@@ -14,7 +14,13 @@ from typing import Any
 
 from brahma.errors import ConfigError
 from brahma.files import read_toml
-from brahma.hil.defaults import CONTROLLER_ID, DEVICE_ID_BASE, TARGET_ID, WATCHDOG_PERIODS
+from brahma.hil.defaults import (
+    CONTROLLER_ID,
+    DEVICE_ID_BASE,
+    HALT_PERIODS,
+    TARGET_ID,
+    WATCHDOG_PERIODS,
+)
 from brahma.hil.rig_blocks import BlockEntry, parse_blocks
 from brahma.model.params import FINGERS, JOINTS
 from brahma.model.urdf import select_fingers
@@ -58,6 +64,7 @@ class Rig:
     loss_threshold: float  # fraction of commands lost (over a window) before the safe state
     path: Path | None
     interfaces: dict[str, str] = field(default_factory=dict)  # joint -> its channel's interface
+    halt_periods: int = HALT_PERIODS  # stop policy: more periods without a command, the run ends
     blocks: tuple[BlockEntry, ...] = ()  # blocks the rig adds to the target's diagram
 
     @property
@@ -227,8 +234,9 @@ def parse_rig(data: dict, path: Path | None = None) -> Rig:
         raise ConfigError(f"nodes: device node(s) {unused} provide no actuator "
                           "(add an [[actuators]] entry or remove the node)")
     link = data.get("link", {})
-    _keys(link, "link", set(), {"watchdog_periods", "loss_threshold"})
+    _keys(link, "link", set(), {"watchdog_periods", "halt_periods", "loss_threshold"})
     watchdog = _int(link.get("watchdog_periods", WATCHDOG_PERIODS), "link.watchdog_periods")
+    halt = _int(link.get("halt_periods", HALT_PERIODS), "link.halt_periods")
     loss = link.get("loss_threshold", 0.2)
     if isinstance(loss, bool) or not isinstance(loss, (int, float)) or not 0 < loss <= 1:
         raise ConfigError(f"link.loss_threshold: expected a fraction in (0, 1], got {loss!r}")
@@ -238,7 +246,8 @@ def parse_rig(data: dict, path: Path | None = None) -> Rig:
     return Rig(name=name, description=description, fingers=fingers, coupling=coupling,
                base_hz=base, plant_divisor=plant_div, controller_divisor=ctrl_div,
                controller=ctrl["node"], actuators=actuators, nodes=nodes,
-               watchdog_periods=watchdog, loss_threshold=float(loss), path=path,
+               watchdog_periods=watchdog, halt_periods=halt, loss_threshold=float(loss),
+               path=path,
                interfaces=interfaces, blocks=parse_blocks(data.get("blocks", [])))
 
 

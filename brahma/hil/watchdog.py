@@ -4,7 +4,10 @@ watchdog, the lateness of a tick, and the lag guard, with their status codes and
 Watchdog (`CommandWatchdog`): with W = rig.watchdog_periods and D the controller divisor, the
 outputs go to 0 V at the W D-th on-time base tick after the tick a the newest command was
 applied at: at a + W D, W controller periods after the last command took effect, unless the
-target itself ran late in between (those ticks are not the controller's).
+target itself ran late in between (those ticks are not the controller's). The trip holds 0 V
+until commands return. With a halt limit of N periods (the stop policy: `halt_periods`), the
+run halts as a fault at the (W + N) D-th: a slow machine's late command costs a 0 V hold, a
+dead controller ends the run.
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ POLICIES = ("stop", "degrade")
 class WatchdogCode(enum.IntEnum):
     """Status codes of the target's watchdog (on TARGET_STATUS_TOPIC)."""
 
-    TRIP = 1  # outputs at 0 V: no command for W controller periods
+    TRIP = 1  # outputs at 0 V: no command for W controller periods (halt: W + N, the run ends)
     RESUME = 2  # commands again (degrade policy): the outputs follow them
     NO_FIRST_COMMAND = 3  # no command at all within the start allowance
     LAG = 4  # outputs at 0 V: the target runs more than the max lag behind real time
@@ -42,7 +45,7 @@ class RealtimeLostError(WatchdogTripError):
 
 @dataclass
 class WatchdogEvent:
-    kind: str  # "trip" | "resume" | "no_first_command"
+    kind: str  # "trip" | "halt" | "resume" | "no_first_command"
     tick: int  # base tick it happened at
     applied_tick: int  # tick the newest command was applied at before it (-1: none)
     command_tick: int  # that command's own tick (-1: none)
@@ -61,17 +64,27 @@ class CommandWatchdog:
     is not counted, since no command could have arrived for it; with no late tick between, that
     is the tick applied_tick + W*D. A target that stays late cannot put it off for ever: it
     also trips once `hard_limit_s` of real time (default 4 W D base periods) passed since the
-    command was applied. After a trip only `fed` re-arms it (the degrade policy)."""
+    command was applied. After a trip only `fed` re-arms it. `halt_periods` N: a trip not
+    re-armed within N more controller periods (counted the same way; real-time limit scaled
+    alike) gives a "halt" event: the run ends (None: never, the degrade policy)."""
 
     def __init__(self, periods: int, divisor: int, first_command_ticks: int,
-                 base_period_s: float = BASE_PERIOD_S, hard_limit_s: float | None = None) -> None:
+                 base_period_s: float = BASE_PERIOD_S, hard_limit_s: float | None = None,
+                 halt_periods: int | None = None) -> None:
         if periods < 1 or divisor < 1 or first_command_ticks < 1:
             raise ConfigError(f"watchdog: periods, divisor and first_command_ticks must be "
                               f">= 1, got {periods}, {divisor}, {first_command_ticks}")
+        if halt_periods is not None and (isinstance(halt_periods, bool) or halt_periods < 1):
+            raise ConfigError(f"watchdog: halt_periods must be >= 1 (or None), "
+                              f"got {halt_periods!r}")
         self.limit_ticks = periods * divisor
+        self.halt_ticks = None if halt_periods is None else (periods + halt_periods) * divisor
         self.first_command_ticks = first_command_ticks
         limit_s = 4 * self.limit_ticks * base_period_s if hard_limit_s is None else hard_limit_s
         self.hard_limit_ns = limit_s * 1e9
+        self.halt_limit_ns = None if self.halt_ticks is None else \
+            self.hard_limit_ns * self.halt_ticks / self.limit_ticks
+        self.halted = False
         self._applied_ns = 0
         self.applied_tick = -1
         self.command_tick = -1
@@ -100,7 +113,7 @@ class CommandWatchdog:
         the executive skipped have passed in real time). `now_ns`: the clock of `fed`'s."""
         gap = tick - max(self._last, self.applied_tick)
         self._last = max(self._last, tick)
-        if self.tripped:
+        if self.halted or (self.tripped and (self.halt_ticks is None or self.applied_tick < 0)):
             return None
         if self.applied_tick < 0:
             if tick < self.first_command_ticks:
@@ -112,10 +125,17 @@ class CommandWatchdog:
                     self._late += gap
                 else:
                     self._counted += gap
-            if (self._counted < self.limit_ticks
-                    and now_ns - self._applied_ns < self.hard_limit_ns):
-                return None
-            kind = "trip"
+            if not self.tripped:
+                if (self._counted < self.limit_ticks
+                        and now_ns - self._applied_ns < self.hard_limit_ns):
+                    return None
+                kind = "trip"
+            else:  # tripped, with a halt limit
+                if (self._counted < self.halt_ticks
+                        and now_ns - self._applied_ns < self.halt_limit_ns):
+                    return None
+                kind = "halt"
+                self.halted = True
         self.tripped = True
         event = WatchdogEvent(kind, tick, self.applied_tick, self.command_tick, self._late)
         self.events.append(event)

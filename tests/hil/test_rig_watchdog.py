@@ -53,6 +53,16 @@ def test_trips_w_periods_after_the_last_command_was_applied():
     assert wd.tripped
 
 
+def test_a_halt_limit_gives_a_halt_event_n_periods_after_the_trip():
+    wd = CommandWatchdog(W, D, first_command_ticks=100, halt_periods=3)
+    wd.fed(10, 9)
+    events = [e for t in range(11, 60) if (e := wd.check(t)) is not None]
+    assert [(e.kind, e.tick) for e in events] == [("trip", 10 + W * D), ("halt", 10 + 5 * D)]
+    assert wd.halted
+    with pytest.raises(ConfigError, match="halt_periods"):
+        CommandWatchdog(W, D, first_command_ticks=100, halt_periods=0)
+
+
 def test_late_ticks_are_not_counted():
     wd = CommandWatchdog(W, D, first_command_ticks=100)
     wd.fed(10, 8)
@@ -218,24 +228,43 @@ def test_commands_reach_the_pins_and_the_sensor_frames_go_out():
     assert taps["safe_hold"].read_since(0).values.max() == 0
 
 
-def test_stop_policy_zeroes_the_pins_and_ends_the_run_at_the_rule_tick():
+def test_stop_policy_holds_0v_at_the_trip_and_ends_the_run_n_periods_later():
     rc, link, boards, taps, _ = make("stop")
     for t in range(0, 21):
         tick(rc, link, t, answer=True)
     assert np.all(boards.dac_codes() == 3000)
     applied = rc.watchdog.applied_tick  # 17: the command of tick 16
-    with pytest.raises(WatchdogTripError, match="outputs at 0 V from tick") as exc:
-        for t in range(21, 60):
+    N = rc.halt_periods
+    with pytest.raises(WatchdogTripError, match="the run stops at tick") as exc:
+        for t in range(21, 100):
             tick(rc, link, t, answer=False)
-    trip = int(str(exc.value).rsplit("tick ", 1)[1])
-    assert trip == applied + W * D
-    assert np.all(boards.dac_codes() == ZERO_CODE)
+            if t >= applied + W * D:  # the trip: 0 V from here, the run goes on for now
+                assert np.all(boards.dac_codes() == ZERO_CODE), t
+    halt = int(str(exc.value).split("the run stops at tick ")[1].split(",")[0])
+    assert halt == applied + (W + N) * D
+    trip = applied + W * D
     hold = taps["safe_hold"].read_since(0)
     assert hold.values[hold.ticks == trip][0] == 1 and hold.values[hold.ticks < trip].max() == 0
-    assert rc.events[-1]["event"] == "trip" and rc.events[-1]["applied_tick"] == applied
+    assert [e["event"] for e in rc.events] == ["trip", "halt"]
+    assert rc.events[0]["tick"] == trip and rc.events[0]["applied_tick"] == applied
+    assert f"within {N} more controller periods" in rc.events[0]["action"]
     status = [(b, k) for topic, b, k in link.sent if topic == "target/status"]
-    assert len(status) == 1 and status[0][1] == trip and status[0][0].code == 1
+    assert [k for _, k in status] == [trip, halt] and all(b.code == 1 for b, _ in status)
     assert f"from tick {trip}" in status[0][0].text
+
+
+def test_stop_policy_resumes_when_a_late_command_comes_before_the_halt():
+    # a slow machine: commands 3 periods late (past W = 2, within W + N), then on time again
+    rc, link, boards, _, _ = make("stop")
+    for t in range(0, 21):
+        tick(rc, link, t, answer=True)
+    for t in range(21, 17 + 3 * D + 1):
+        tick(rc, link, t, answer=False)
+    assert rc.watchdog.tripped and np.all(boards.dac_codes() == ZERO_CODE)
+    for t in range(17 + 3 * D + 1, 80):
+        tick(rc, link, t, answer=True, codes=2500)  # no WatchdogTripError
+    assert not rc.watchdog.tripped and np.all(boards.dac_codes() == 2500)
+    assert [e["event"] for e in rc.events] == ["trip", "resume"]
 
 
 def test_degrade_policy_holds_0v_and_resumes_with_the_commands():

@@ -187,7 +187,7 @@ class RigTarget:
             target.add_tap, joint_names=target.joint_names, initial=target.initial,
             controller_node=self.ids[self.rig.controller],
             divisor=self.rig.controller_divisor, base_period_s=target.scenario.base_period_s,
-            watchdog_periods=self.rig.watchdog_periods,
+            watchdog_periods=self.rig.watchdog_periods, halt_periods=self.rig.halt_periods,
             policy="degrade" if plan.degrade else "stop",
             sync_wait_s=plan.sync_wait_s, first_command_s=plan.first_command_s,
             lateness=self.lateness, max_lag_s=plan.max_lag_s)

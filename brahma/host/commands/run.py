@@ -29,8 +29,9 @@ Rigs: sil (controller in the target), classical, hybrid (IV_theta5's actuator on
 prototyping (every actuator of finger IV on device nodes), or a rig TOML file.
 
 Watchdog: without a command from the controller node for the rig's watchdog_periods controller
-periods the target drives its outputs to 0 V and the run stops (--degrade: it goes on at 0 V
-and the outputs follow the commands again when they return). Ctrl-C stops the rig cleanly
+periods the target drives its outputs to 0 V until commands return; if none comes within the
+rig's halt_periods more periods (default 5), the run stops with a fault (--degrade: it never
+stops, it goes on at 0 V until the commands return). Ctrl-C stops the rig cleanly
 (the target first). Exit code 0 if the run completed and every node ended cleanly."""
 
 
@@ -59,7 +60,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--token", default=None,
                    help="External Mode / dashboard write token (default: generated, printed)")
     p.add_argument("--degrade", action="store_true",
-                   help="after the watchdog fired, go on at 0 V until commands return")
+                   help="after the watchdog fired, go on at 0 V until commands return, never "
+                        "halting (for experiments)")
     p.add_argument("--no-rt", action="store_true",
                    help="no real-time settings (SCHED_FIFO, mlockall) in target and controller")
     p.add_argument("--afap", action="store_true",
