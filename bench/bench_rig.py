@@ -2,6 +2,7 @@
 what the classical HIL loop costs and takes.
 
     .venv/bin/python bench/bench_rig.py [--rig classical] [--seconds 10] [--no-rt] [--stop]
+                                        [--no-probe]
 
 Measured:
 - end to end, sensor to command: the target publishes the counts of tick k, the controller
@@ -13,7 +14,13 @@ Measured:
 - the watchdog: trips per second of run (default --degrade, so the run goes on) and the
   target's late (catch-up) ticks;
 - the target's task timing (exec, wake-up latency, overruns);
-- CPU use of each node's process, from /proc/<pid>/stat (user + system over the run).
+- CPU use of each node's process, from /proc/<pid>/stat (user + system over the run);
+- unless --no-probe, the native probe (bench/probe.py) in the same window, beside the rig: the
+  periodic wake-up probe at the rig's base rate (SCHED_FIFO as the target's, when real-time
+  settings are on and allowed) and the UDP ping-pong at the controller rate, and the ratios
+  rig / probe: the target's wake-up latency vs the probe's, sensor-to-command time vs the UDP
+  round trip, watchdog trips per minute vs the probe's wake-ups later than the watchdog
+  deadline (watchdog_periods controller periods) per minute.
 """
 
 from __future__ import annotations
@@ -26,10 +33,22 @@ import tempfile
 import time
 from pathlib import Path
 
+from probe import (
+    DEADLINES_MS,
+    ProbeError,
+    ProbeJob,
+    ProbeResult,
+    compile_probe,
+    start_periodic,
+    start_pingpong,
+    table,
+)
+
 from brahma.hil.launcher import Launcher, LaunchOptions, plan_rig
-from brahma.hil.rig import load_rig
+from brahma.hil.rig import Rig, load_rig
 from brahma.host.client import ExternalModeClient
 from brahma.logs import read_log
+from brahma.rt import RtSettings
 
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 
@@ -48,6 +67,51 @@ def us(summary: dict | None, key: str) -> str:
     return "-" if v is None else f"{v * 1e6:9.0f}"
 
 
+def ratio(rig: float | None, probe: float) -> str:
+    """rig / probe, 10 wide ("-": no rig figure or both 0, "inf": only the probe's is 0)."""
+    if rig is None or (probe <= 0 and rig <= 0):
+        return f"{'-':>10}"
+    return f"{'inf':>10}" if probe <= 0 else f"{rig / probe:10.1f}"
+
+
+def start_probes(rig: Rig, seconds: float, rt: bool) -> tuple[ProbeJob, ProbeJob, float]:
+    """The periodic probe at the base rate and the ping-pong at the controller rate, in the
+    background for `seconds`; and the watchdog deadline (ms) they count late wake-ups against."""
+    watchdog_ms = round(1e3 * rig.watchdog_periods * rig.controller_period, 6)
+    deadlines = tuple(sorted({*DEADLINES_MS, watchdog_ms}))
+    fifo = RtSettings().fifo_priority if rt and os.geteuid() == 0 else None
+    return (start_periodic(rig.base_hz, seconds, fifo=fifo, deadlines_ms=deadlines),
+            start_pingpong(1.0 / rig.controller_period, seconds, deadlines_ms=deadlines),
+            watchdog_ms)
+
+
+def print_probe(wake: ProbeResult, udp: ProbeResult, watchdog_ms: float, tasks: dict,
+                rtt: dict | None, trips: int | None, seconds: float) -> None:
+    """The probe's table and the rig's figures beside it, with the ratio rig / probe."""
+    print("\nnative probe, same window (us; '>N ms': samples later than N ms)")
+    print(table([(f"periodic {wake.rate_hz:g} Hz (wake-up)", wake),
+                 (f"UDP ping-pong {udp.rate_hz:g} Hz (RTT)", udp)]))
+    for n in wake.notes:
+        print(f"note: periodic probe {n}")
+    base = max(tasks, key=lambda n: tasks[n]["activations"])  # a base-rate task
+    lat = tasks[base]["latency"] or {}
+    print(f"\nrig vs probe{'':32}{'rig':>10}{'probe':>10}{'rig/probe':>10}")
+    rows: list[tuple[str, float | None, float]] = [
+        (f"wake-up latency {q} (us), task {base}", lat.get(f"{k}_s"), getattr(wake, f"{k}_us"))
+        for q, k in (("p50", "p50"), ("p99", "p99"), ("p99.9", "p999"), ("max", "max"))]
+    if rtt:
+        rows += [(f"sensor->command {q} vs UDP RTT (us)", rtt.get(f"{k}_s"),
+                  getattr(udp, f"{k}_us")) for q, k in (("p50", "p50"), ("p99", "p99"))]
+    for label, rig_s, probe_us in rows:
+        rig_us = None if rig_s is None else rig_s * 1e6
+        shown = "-" if rig_us is None else f"{rig_us:.0f}"
+        print(f"{label:44}{shown:>10}{probe_us:10.0f}{ratio(rig_us, probe_us)}")
+    if trips is not None:
+        rig_min, probe_min = trips * 60.0 / seconds, wake.late_per_min(watchdog_ms)
+        print(f"{f'watchdog trips vs wakes > {watchdog_ms:g} ms (/min)':44}{rig_min:10.1f}"
+              f"{probe_min:10.1f}{ratio(rig_min, probe_min)}")
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--rig", default="classical")
@@ -56,12 +120,20 @@ def main() -> int:
     p.add_argument("--stop", action="store_true",
                    help="watchdog policy stop (default degrade: count the trips)")
     p.add_argument("--out", type=Path, default=None, help="keep the run directory here")
+    p.add_argument("--no-probe", action="store_true",
+                   help="no native probe beside the rig (bench/probe.py)")
     args = p.parse_args()
+    if not args.no_probe:
+        try:
+            compile_probe()  # before the run: not in its window
+        except ProbeError as e:
+            p.error(f"{e}\n(--no-probe runs without it)")
     run_dir = args.out or Path(tempfile.mkdtemp(prefix="bench_rig_"))
     opts = LaunchOptions(token="bench", duration_s=args.seconds, headless=True,
                          rt=not args.no_rt, degrade=not args.stop, grace_s=3.0,
                          status_every_s=0)
-    plan = plan_rig(load_rig(args.rig), run_dir, opts)
+    rig = load_rig(args.rig)
+    plan = plan_rig(rig, run_dir, opts)
     launcher = Launcher(plan, out=io.StringIO(), connect=ExternalModeClient.connect)
     t0 = time.monotonic()
     launcher.start()
@@ -70,6 +142,7 @@ def main() -> int:
     pids = {n: node.pid for n, node in launcher.nodes.items()}
     cpu0 = {n: cpu_seconds(pid) for n, pid in pids.items()}
     wall0 = time.monotonic()
+    probes = None if args.no_probe else start_probes(rig, args.seconds, rt=not args.no_rt)
     launcher.start_run()
     last = dict(cpu0)
     last_wall = dict.fromkeys(pids, wall0)
@@ -123,6 +196,8 @@ def main() -> int:
         if resp:
             print(f"{'controller node: frame -> codes sent':34}{resp['count']:>9}{'':>6}"
                   f"{us(resp, 'p50_s')} {us(resp, 'p99_s')}{us(resp, 'max_s')}")
+    trips = None
+    if remote:
         trips = sum(1 for e in remote["watchdog"]["events"] if e["kind"] == "trip")
         print(f"\nwatchdog trips: {trips} ({trips / args.seconds:.2f}/s); target ticks late "
               f"(catching up): {remote['late_ticks']} of {summary['ticks']}")
@@ -140,6 +215,10 @@ def main() -> int:
             continue
         span = max(1e-9, last_wall[n] - wall0)
         print(f"{n:24}{100 * (last[n] - cpu0[n]) / span:7.1f} %   ({plan.process(n).role})")
+    if probes:
+        wake_job, udp_job, watchdog_ms = probes
+        print_probe(wake_job.result(timeout=60), udp_job.result(timeout=60), watchdog_ms,
+                    summary["tasks"], remote.get("rtt"), trips, args.seconds)
     print(f"\nrun directory: {run_dir}")
     return 0
 
