@@ -203,7 +203,7 @@ def validate(name: str, spec: ParamSpec, value: Any) -> Value:
             raise fail(f"value {arr[bad]} at index {bad} is not finite (NaN/Inf not allowed)")
     if spec.range is not None:
         lo, hi = spec.range
-        out = (arr < lo) | (arr > hi)
+        out = ~((arr >= lo) & (arr <= hi))  # a NaN is outside every range
         if np.any(out):
             bad = tuple(int(i) for i in np.argwhere(out)[0]) if arr.ndim else ()
             raise fail(f"value {arr[bad]} at index {bad} is outside the range [{lo}, {hi}]")

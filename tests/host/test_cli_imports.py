@@ -152,9 +152,10 @@ def test_light_modules_import_only_the_standard_library() -> None:
     assert set(light) <= set(new)  # the probe saw them
     foreign = [m for m in new if m.split(".")[0] not in (*sys.stdlib_module_names, "brahma")]
     assert foreign == []
-    # and of brahma, only packages, the light modules and the dependency-free brahma.errors
-    assert [m for m in new if m.startswith("brahma.") and m not in light
-            and not hasattr(importlib.import_module(m), "__path__")] == ["brahma.errors"]
+    # and of brahma, only packages, the light modules and the dependency-free base modules
+    assert sorted(m for m in new if m.startswith("brahma.") and m not in light
+                  and not hasattr(importlib.import_module(m), "__path__")) == [
+        "brahma.errors", "brahma.rates"]
 
 
 def bindings(module: str, name: str) -> list[ast.stmt]:

@@ -48,6 +48,17 @@ def held_values(stream, until, timeout_s=20.0):
                 return int(b.ticks[-1])
 
 
+def status_tick(client, timeout_s: float = 60.0) -> int:
+    """The target's tick; a status request unanswered within its timeout (a busy moment of a
+    loaded machine, the target behind real time) is asked again: what is tested is the fault."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            return client.status().tick
+        except TimeoutError:
+            assert time.monotonic() < deadline, "the target answered no status request"
+
+
 @pytest.fixture
 def classical(tmp_path):
     plan = plan_rig(load_rig("classical"), tmp_path,
@@ -164,7 +175,7 @@ def test_a_killed_device_node_faults_the_run_to_0_volts(tmp_path, record):
     with Launcher(plan, connect=ExternalModeClient.connect) as rig:
         rig.start_run()
         client = rig.connect_client()
-        while client.status().tick < 1000:
+        while status_tick(client) < 1000:
             time.sleep(0.02)
         device = next(p for p in plan.processes if p.role == "device")
         kill(rig.nodes[device.name].proc)

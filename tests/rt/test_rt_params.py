@@ -265,3 +265,16 @@ def test_a_long_run_of_writes_does_not_grow_the_server():
         tracemalloc.stop()
     assert len(s.change_log) == 2 * s.change_log.capacity + 10_000
     assert grown < 100_000, grown  # a kept change of 12 floats is ~400 bytes: 4 MB if all kept
+
+
+def test_a_nan_is_outside_every_range_even_where_non_finite_values_are_allowed():
+    # NaN compares false with both bounds, so `v < lo or v > hi` let it through (hypothesis
+    # found it: range (0, 0), finite=False, NaN accepted)
+    s = ParamServer()
+    s.declare("g", ParamSpec("float", range=(0.0, 1.0), finite=False), 0.5)
+    with pytest.raises(ParameterError, match="outside the range"):
+        s.request("g", float("nan"))
+    assert s.get("g") == 0.5
+    s.request("g", 1.0)
+    s.apply_pending(0)
+    assert s.get("g") == 1.0
