@@ -47,6 +47,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from brahma.hil.defaults import DEVICE_MODES, STALE_AFTER
 from brahma.io.counter import to_register
 from brahma.io.dac import DacBoard
 from brahma.io.driver import LifecycleState
@@ -58,7 +59,7 @@ from brahma.wire.schema import DacOut, Heartbeat, Message, SensorsIn, Status
 DAC_TOPIC = "dac"
 COMMAND_TOPIC = "command"
 SYNC_TICK = -1  # tick of a sync frame (read without advancing)
-MODES = ("free", "lockstep")
+MODES = DEVICE_MODES  # declared once, in hil.defaults
 _SYNC_RETRY_S = 0.05
 
 
@@ -221,14 +222,15 @@ class DeviceQuadrature(QuadratureBoard):
     Configuration keys (besides slot and index_mode): channels (the served counter channels,
     each fed by the device node of the same --channel, default (0,); or a mapping counter
     channel -> device channel, e.g. {2: 6} for the device on DAC channel 6), mode
-    ("free" | "lockstep"), stale_after (reads, default 20), stale_after_s (wall time without a
-    sample as well, default 0: reads only), sync_timeout_s (lockstep, default 0.01),
-    activate_timeout_s (default 10). Lockstep needs the paired `dac`.
+    ("free" | "lockstep"), stale_after (reads, default STALE_AFTER: 50), stale_after_s (wall
+    time without a sample as well, default 0: reads only), sync_timeout_s (lockstep, default
+    0.01), activate_timeout_s (default 10). Lockstep needs the paired `dac`.
     """
 
     param_defaults: ClassVar[Mapping[str, Any]] = MappingProxyType({
-        **QuadratureBoard.param_defaults, "channels": (0,), "mode": "free", "stale_after": 20,
-        "stale_after_s": 0.0, "sync_timeout_s": 0.01, "activate_timeout_s": 10.0})
+        **QuadratureBoard.param_defaults, "channels": (0,), "mode": "free",
+        "stale_after": STALE_AFTER, "stale_after_s": 0.0, "sync_timeout_s": 0.01,
+        "activate_timeout_s": 10.0})
 
     def __init__(self, link: Link, dac: DeviceDac | None = None, name: str | None = None) -> None:
         super().__init__(name or "device-IP-Quadrature")
