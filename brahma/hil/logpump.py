@@ -116,5 +116,5 @@ class LogPump:
                         time.monotonic() >= next_status:
                     status()
                     next_status += status_every_s
-        except Exception as exc:  # reported by the target after the run; the loop goes on
+        except Exception as exc:  # the target's boundary hook faults the run on it
             self.error = exc

@@ -50,7 +50,7 @@ from brahma.hil.logpump import LogPump
 from brahma.hil.rig_blocks import BlockEntry
 from brahma.hil.scenario import Scenario
 from brahma.hil.target_params import ParamSchedule, ParamsFile, default_values
-from brahma.logs import RunLogWriter
+from brahma.logs import LogError, RunLogWriter
 from brahma.model.params import HandModel, load_hand
 from brahma.model.plant import build_plant
 from brahma.rt import (
@@ -269,6 +269,7 @@ class Target:
         self.diagram.install(self.executive, None if task_wrapper is None else
                              lambda task: task_wrapper(self, task, task.divisor))
         self.executive.add_boundary_hook(self.schedule)
+        self.executive.add_boundary_hook(self._check_log)
         self._pump: LogPump | None = None
         if not opt.realtime:  # as fast as possible: the executive drains the taps itself
             drain_every = max(1, min(opt.tap_capacity // 2, 256))
@@ -402,6 +403,17 @@ class Target:
         return target_result
 
     # ---- internals
+    def _check_log(self, tick: int) -> None:
+        """Boundary hook: a run log that can no longer be written (a full disk, an I/O error)
+        faults the run at once, into the safe state: a run does not go on unlogged."""
+        pump = self._pump
+        if pump is None or pump.writer is None:
+            return
+        error = pump.error or pump.writer.error
+        if error is not None:
+            raise LogError(f"run log {pump.writer.path} can no longer be written ({error}); "
+                           f"the run stops")
+
     def _drain(self, tick: int, t: float) -> None:
         if self._pump is not None:
             self._pump.drain()

@@ -305,6 +305,11 @@ class RunLogWriter:
             raise LogError(f"unknown signal {name!r}; registered: "
                            f"{', '.join(self._signals) or 'none'}") from None
 
+    @property
+    def error(self) -> BaseException | None:
+        """What stopped the writer thread (then nothing more is written), or None."""
+        return self._error
+
     def _check_open(self) -> None:
         if self._closed:
             raise LogError(f"run log {self.path} is closed")

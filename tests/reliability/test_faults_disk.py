@@ -1,0 +1,59 @@
+"""A run log that can no longer be written: the disk fills up during a real-time run (a real
+tmpfs of 96 KiB, mounted by the test; root only). Expected: the run faults at once into the
+safe state (every output at 0 V), with the log's error named, instead of going on unlogged."""
+
+import contextlib
+import os
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from brahma.hil.scenario import Scenario
+from brahma.hil.target import Target, TargetOptions
+from brahma.rt import RtSettings, RunStatus
+
+
+@contextlib.contextmanager
+def small_disk(size: str = "96k"):
+    if os.geteuid() != 0:
+        pytest.skip("mounting a tmpfs needs root")
+    where = Path(tempfile.mkdtemp(prefix="brahma-full-"))
+    done = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(where)],
+                          capture_output=True, text=True)
+    if done.returncode != 0:
+        where.rmdir()
+        pytest.skip(f"cannot mount a tmpfs here: {done.stderr.strip()}")
+    try:
+        yield where
+    finally:
+        subprocess.run(["umount", "-l", str(where)], check=False)
+        where.rmdir()
+
+
+def test_a_full_disk_faults_the_run_to_0_volts_at_once(record):
+    with small_disk() as disk:
+        log = disk / "target.mcap"
+        target = Target(Scenario(fingers="III"),
+                        TargetOptions(realtime=True, rt=RtSettings.none(), status_every_s=0,
+                                      log_path=log))
+        start = time.monotonic()
+        result = target.run(duration_s=60.0)  # the disk is full long before
+        wall = time.monotonic() - start
+        size = log.stat().st_size
+    run = result.run
+    assert run.status is RunStatus.FAULT
+    text = run.fault.message
+    assert "can no longer be written" in text and "No space left" in text, text
+    assert run.ticks < 55_000  # it stopped when the log failed, not at the end
+    volts = target.taps["voltage"].read_since(0)
+    assert np.all(volts.values[-1] == 0.0)  # the safe state's sample
+    assert all(b.state.value == "released" for b in target.boards.boards)
+    record("fault", "disk full during a real-time run (96 KiB tmpfs, log at 1 kHz)",
+           expected="the run faults into the safe state at once, naming the log's error",
+           detection=f"after {run.ticks} ticks ({wall:.1f} s), {size} bytes written",
+           data_lost="the samples after the disk filled",
+           state="FAULT, every output at 0 V")
