@@ -57,3 +57,15 @@ def test_a_full_disk_faults_the_run_to_0_volts_at_once(record):
            detection=f"after {run.ticks} ticks ({wall:.1f} s), {size} bytes written",
            data_lost="the samples after the disk filled",
            state="FAULT, every output at 0 V")
+
+
+def test_brahma_run_refuses_to_start_without_room_for_its_logs(capsys):
+    from brahma.host.cli import main
+
+    with small_disk() as disk:
+        code = main(["run", "--rig", "classical", "--headless", "--duration", "5",
+                     "--out", str(disk / "run")])
+        assert not (disk / "run").exists()  # nothing started
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "MB free; a 5 s run of 12 joints logs about 2.8 MB" in err, err

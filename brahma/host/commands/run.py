@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import json
 import secrets
+import shutil
 import sys
 import time
 from datetime import datetime
@@ -95,6 +96,29 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+# the run logs' size: 11 MB for a 20 s classical run (12 joints; target 9.4 MB, controller
+# node 1.6 MB) on 2026-12-20, about 46 kB per joint and second; checked with a margin of 2
+LOG_BYTES_PER_JOINT_S = 46_000
+SPACE_MARGIN = 2.0
+SPACE_RESERVE_BYTES = 20_000_000  # reports, summaries, the processes' output
+
+
+def check_free_space(run_dir: Path, joints: int, duration_s: float) -> None:
+    """UsageError unless the file system of `run_dir` has room for the run's logs (a run that
+    fills the disk faults when its log can no longer be written: better not to start it)."""
+    where = run_dir
+    while not where.exists():
+        where = where.parent
+    free = shutil.disk_usage(where).free
+    estimate = LOG_BYTES_PER_JOINT_S * joints * duration_s
+    need = SPACE_MARGIN * estimate + SPACE_RESERVE_BYTES
+    if free < need:
+        raise UsageError(f"--out: {where.resolve()} has {free / 1e6:.1f} MB free; a "
+                         f"{duration_s:g} s run of {joints} joints logs about "
+                         f"{estimate / 1e6:.1f} MB (with the margin, {need / 1e6:.1f} MB "
+                         f"needed): free some space, or a shorter --duration")
+
+
 def run_dir_for(out: Path | None) -> Path:
     if out is not None:
         return out
@@ -130,6 +154,7 @@ def run(args: argparse.Namespace) -> int:
     run_dir = run_dir_for(args.out)
     if run_dir.exists() and any(run_dir.iterdir()):
         raise UsageError(f"--out: {run_dir} exists and is not empty")
+    check_free_space(run_dir, len(rig.joint_names), args.duration)
     options = LaunchOptions(token=token, duration_s=args.duration, headless=args.headless,
                             degrade=args.degrade, realtime=not args.afap, rt=not args.no_rt,
                             sync_wait_s=args.sync_wait_s, params=args.params, hand=args.hand,
