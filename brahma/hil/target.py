@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import sys
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -271,6 +272,8 @@ class Target:
         self.executive.add_boundary_hook(self.schedule)
         self.executive.add_boundary_hook(self._check_log)
         self._pump: LogPump | None = None
+        self._log_loss_seen = (0, 0)
+        self._log_warned_ns = 0
         if not opt.realtime:  # as fast as possible: the executive drains the taps itself
             drain_every = max(1, min(opt.tap_capacity // 2, 256))
             self.executive.add_task(FunctionTask("log", self._drain), divisor=drain_every)
@@ -413,6 +416,32 @@ class Target:
         if error is not None:
             raise LogError(f"run log {pump.writer.path} can no longer be written ({error}); "
                            f"the run stops")
+        if tick % 100 == 0:
+            self._warn_log_loss(tick)
+
+    @property
+    def log_loss(self) -> tuple[int, int]:
+        """Samples the run log lost so far: (dropped by a writer that fell behind, overwritten
+        in the taps' rings before the log pump took them)."""
+        pump = self._pump
+        return (0, 0) if pump is None else (pump.dropped, sum(pump.lost.values()))
+
+    def _warn_log_loss(self, tick: int) -> None:
+        """A log falling behind is never silent: a warning on the console and an event in the
+        log when the loss grew (at most one a second)."""
+        loss = self.log_loss
+        now = time.monotonic_ns()
+        if loss == self._log_loss_seen or now - self._log_warned_ns < 1_000_000_000:
+            return
+        self._log_loss_seen, self._log_warned_ns = loss, now
+        dropped, lost = loss
+        text = (f"run log behind at tick {tick}: {dropped} samples dropped by the writer, "
+                f"{lost} overwritten before the log pump took them, so far")
+        print(f"[target] WARNING {text}", file=self.out, flush=True)
+        writer = self.log_writer
+        if writer is not None:
+            writer.write_timing({"kind": "event", "source": "log", "event": "log_behind",
+                                 "tick": tick, "dropped": dropped, "lost": lost, "text": text})
 
     def _drain(self, tick: int, t: float) -> None:
         if self._pump is not None:

@@ -69,3 +69,28 @@ def test_brahma_run_refuses_to_start_without_room_for_its_logs(capsys):
     err = capsys.readouterr().err
     assert code == 2
     assert "MB free; a 5 s run of 12 joints logs about 2.8 MB" in err, err
+
+
+def test_a_log_falling_behind_warns_on_the_console_in_the_log_and_in_the_status(tmp_path):
+    # the log pump starved: it drains every 0.3 s, the taps' rings hold 16 samples, so most of
+    # the 1 kHz samples are overwritten before it takes them
+    import io
+
+    from brahma.hil.external.target_control import TargetControl
+    from brahma.logs import read_log
+
+    out = io.StringIO()
+    control = TargetControl()
+    target = Target(Scenario(fingers="III"),
+                    TargetOptions(realtime=True, rt=RtSettings.none(), status_every_s=0,
+                                  log_path=tmp_path / "target.mcap", tap_capacity=16,
+                                  log_drain_s=0.3),
+                    out=out, task_wrapper=control.wrap)
+    control.run(duration_s=2.5)
+    assert "[target] WARNING run log behind at tick" in out.getvalue()
+    dropped, lost = target.log_loss
+    assert lost > 1000
+    events = [e for e in read_log(tmp_path / "target.mcap").timing
+              if e.get("event") == "log_behind"]
+    assert events and events[-1]["lost"] > 0
+    assert f"run log behind: {dropped} samples dropped, {lost} lost" in control.status().text

@@ -219,6 +219,9 @@ class TargetControl:
         target = self.target
         if target is not None and not target.params.get("output.enable"):
             text += "; output.enable is off"
+        if target is not None and any(target.log_loss):
+            dropped, lost = target.log_loss
+            text += f"; run log behind: {dropped} samples dropped, {lost} lost"
         r = self.result
         if r is not None:
             text += f"; run {r.run.status.value} after {r.run.ticks} ticks"
