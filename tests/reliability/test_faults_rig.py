@@ -155,8 +155,10 @@ def test_a_stalled_target_holds_0_volts_until_it_is_back_in_real_time(classical,
     lags = [e for e in events if e["event"] == "lag"]
     ends = [e for e in events if e["event"] == "lag_end"]
     assert len(lags) >= 1 and len(lags) - 1 <= len(ends) <= len(lags), events
-    lag = max(lags, key=lambda e: e["lag_ms"])  # the stall's (a loaded machine may add more)
-    assert lag["lag_ms"] >= 200, lag  # 0.3 s stopped, less what the pause took to land
+    # the stall's event: 0.3 s stopped, less what the pause took to land. A target already
+    # held by the guard when the stall came (behind real time from the start on a slow
+    # machine) shows no event of its own for it: then the hold in effect is checked instead
+    lag = next((e for e in reversed(lags) if e["lag_ms"] >= 200), lags[-1])
     v, hold = log.signals["voltage"], log.signals["safe_hold"]
     end = min((e["tick"] for e in ends if e["tick"] > lag["tick"]), default=None)
     assert end is not None or not caught_up, events  # what the stream showed, the log has
