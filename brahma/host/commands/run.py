@@ -206,11 +206,23 @@ def run(args: argparse.Namespace) -> int:
         print(f"  {line[0]:<22} {line[1]:<10} {line[3]}", file=out)
     target = outcome.target_summary or {}
     print(f"brahma run: {target.get('status', 'no result')}"
-          + (f" ({target['fault']})" if target.get("fault") else "")
+          + (f" ({target['fault']})" if target.get("fault") else "") + holds_text(target)
           + f"; log {run_dir / 'target.mcap'}"
           + (f"; report {report}" if report else ""), file=out, flush=True)
     clean = all(outcome.clean.values()) and bool(target.get("ok"))
     return 0 if clean and not outcome.interrupted else 1
+
+
+def holds_text(target: dict[str, Any]) -> str:
+    """The 0 V holds of a run, for its last line: a run that 'completed' through watchdog trips
+    says so ('' without any)."""
+    events = (((target.get("link") or {}).get("remote") or {}).get("watchdog") or {}).get(
+        "events") or []
+    trips = [e for e in events if e.get("kind") == "trip"]
+    if not trips:
+        return ""
+    return (f", with {len(trips)} watchdog trip(s): outputs held at 0 V until commands "
+            f"returned (first at tick {trips[0]['tick']})")
 
 
 def _progress(duration_s: float, out: Any) -> Any:
