@@ -9,6 +9,10 @@
     diagram = b.build()
     diagram.install(executive)            # one executive task per task name, in order
 
+A block may be assigned to a node (`add(..., node=...)`): `build(node=n, edges=transport)` then
+builds node n's part, and an edge to or from another node's block goes over the transport
+(`brahma.blocks.remote`), so one diagram runs in one process or split across nodes.
+
 Each task is a list of blocks of one rate, run in the order of their connections (a block after
 the blocks it reads; an `at_end` output is a unit delay and orders nothing). An edge inside a
 task is a shared buffer; an edge between tasks is a `Mailbox` stamped with the writer's tick
@@ -26,6 +30,13 @@ from typing import Any
 import numpy as np
 
 from brahma.blocks.block import Block, Context, PortRef
+from brahma.blocks.remote import (
+    EdgeTransport,
+    ReceivingEdge,
+    SendingEdge,
+    edge_key,
+    lockstep_stamp,
+)
 from brahma.errors import ConfigError
 from brahma.rt.executive import Executive
 from brahma.rt.params import ParamServer
@@ -56,10 +67,12 @@ class _Bound:
 class DiagramTask:
     """An executive task: the blocks of one rate, in order (module docstring)."""
 
-    def __init__(self, name: str, divisor: int, bound: list[_Bound], params: ParamServer) -> None:
+    def __init__(self, name: str, divisor: int, bound: list[_Bound], params: ParamServer,
+                 pulls: Sequence[ReceivingEdge] = ()) -> None:
         self.name, self.divisor = name, divisor
         self._bound = bound
         self._params = params
+        self._pulls = tuple(pulls)  # edges from other nodes, taken in before the blocks run
         self.last_tick = -divisor
         self.missed = 0  # activations the executive skipped (the "skip" overrun policy)
         self._holders = [b.block for b in bound if hasattr(b.block, "hold")]
@@ -83,6 +96,8 @@ class DiagramTask:
     def step(self, tick: int, t: float) -> None:
         self.missed += (tick - self.last_tick) // self.divisor - 1
         snap = self._params.snapshot()
+        for pull in self._pulls:
+            pull.pump(tick)
         for step, ctx, state, reads, writes, taps in self._plan:
             ctx.tick, ctx.t, ctx.params = tick, t, snap
             if reads:
@@ -103,8 +118,10 @@ class Diagram:
     def __init__(self, base_rate_hz: float, tasks: list[DiagramTask], params: ParamServer,
                  taps: TapSet, tap_info: dict[str, dict[str, str]],
                  states: dict[str, Any], mailboxes: dict[str, Mailbox],
-                 outputs: dict[str, np.ndarray], tapped: dict[str, str]) -> None:
+                 outputs: dict[str, np.ndarray], tapped: dict[str, str],
+                 received: Sequence[ReceivingEdge] = ()) -> None:
         self.base_rate_hz = base_rate_hz
+        self.received = tuple(received)  # the edges this node receives from other nodes
         self.tasks = tasks
         self.params = params
         self.taps = taps
@@ -153,12 +170,15 @@ class Diagram:
 class DiagramBuilder:
     """Adds blocks, connects ports, exports taps, and builds the `Diagram` (module docstring)."""
 
-    def __init__(self, base_rate_hz: float) -> None:
+    def __init__(self, base_rate_hz: float, node: str | None = None) -> None:
+        """`node`: where the blocks added without a node run."""
         if not (np.isfinite(base_rate_hz) and base_rate_hz > 0):
             raise ConfigError(f"base rate: expected a positive rate in Hz, got {base_rate_hz!r}")
         self.base_rate_hz = float(base_rate_hz)
+        self.node = node
         self._blocks: list[Block] = []
         self._task_of: dict[str, str] = {}
+        self._node_of: dict[str, str | None] = {}
         self._edges: dict[str, PortRef] = {}  # input "block.port" -> its source output
         self._fixed: dict[str, np.ndarray] = {}
         self._taps: list[TapExport] = []
@@ -178,9 +198,14 @@ class DiagramBuilder:
         raise ConfigError(f"diagram: no block {name!r} (blocks: "
                           f"{', '.join(b.name for b in self._blocks)})")
 
-    def add(self, block: Block, task: str | None = None) -> Block:
-        """Add `block` to `task` (default: "rate<divisor>"); every block of a task has the
-        task's divisor."""
+    def node_of(self, name: str) -> str | None:
+        """The node a block runs on (the builder's `node` unless added with one)."""
+        self.block(name)
+        return self._node_of[name] or self.node
+
+    def add(self, block: Block, task: str | None = None, node: str | None = None) -> Block:
+        """Add `block` to `task` (default: "rate<divisor>"), on `node` (default: the
+        builder's); every block of a task has the task's divisor."""
         if any(b.name == block.name for b in self._blocks):
             raise ConfigError(f"diagram: two blocks named {block.name!r}")
         task = task or f"rate{block.divisor}"
@@ -190,6 +215,7 @@ class DiagramBuilder:
                                   f"({other.name}); block {block.name!r} every {block.divisor}")
         self._blocks.append(block)
         self._task_of[block.name] = task
+        self._node_of[block.name] = node
         return block
 
     def connect(self, src: PortRef, dst: PortRef) -> None:
@@ -232,18 +258,31 @@ class DiagramBuilder:
             raise ConfigError(f"diagram: block {block.name!r} was not added")
 
     # ---- build
-    def build(self, *, initial: Mapping[str, Any] | None = None,
-              tap_capacity: int = 8192) -> Diagram:
-        """The diagram; `initial` overrides parameters' initial values (e.g. a --params file)."""
+    def build(self, *, initial: Mapping[str, Any] | None = None, tap_capacity: int = 8192,
+              node: str | None = None, edges: EdgeTransport | None = None,
+              wait_s: float = 0.0) -> Diagram:
+        """The diagram; `initial` overrides parameters' initial values (e.g. a --params file).
+
+        `node`: build that node's part only (None: every block, in this process); the edges
+        to and from other nodes' blocks go over `edges`, read as the newest sample or, with
+        `wait_s` > 0, in lockstep (`brahma.blocks.remote`)."""
         if self._built:
             raise ConfigError("diagram: a builder builds once")
         self._built = True
-        params = self._params(dict(initial or {}))
-        outputs = {f"{b.name}.{p.name}": p.zeros() for b in self._blocks for p in b.outputs}
+        here = self._blocks if node is None else [b for b in self._blocks
+                                                   if self.node_of(b.name) == node]
+        if not here:
+            raise ConfigError(f"diagram: no block runs on node {node!r}")
+        mine = {b.name for b in here}
+        params = self._params(dict(initial or {}), here)
+        outputs = {f"{b.name}.{p.name}": p.zeros() for b in here for p in b.outputs}
         inputs: dict[str, np.ndarray] = {}
         mailboxes: dict[str, Mailbox] = {}
-        reads: dict[str, list[tuple[Mailbox, int]]] = {b.name: [] for b in self._blocks}
-        writes: dict[str, list[tuple[Mailbox, int, int]]] = {b.name: [] for b in self._blocks}
+        reads: dict[str, list[tuple[Mailbox, int]]] = {b.name: [] for b in here}
+        writes: dict[str, list[tuple[Any, int, int]]] = {b.name: [] for b in here}
+        pulls: dict[str, list[ReceivingEdge]] = {}
+        sending: dict[str, SendingEdge] = {}
+        position = self._positions()
         for b in self._blocks:
             for i, p in enumerate(b.inputs):
                 key = f"{b.name}.{p.name}"
@@ -254,42 +293,78 @@ class DiagramBuilder:
                 if src is None:
                     raise ConfigError(f"diagram: input {key} is not connected (connect it or "
                                       "fix_input it)")
-                if self._task_of[src.block.name] == self._task_of[b.name]:
+                s_here, d_here = src.block.name in mine, b.name in mine
+                offset = src.block.divisor if src.spec.at_end else 0
+                if not d_here:
+                    if s_here and str(src) not in sending:  # one sender per output
+                        sending[str(src)] = SendingEdge(
+                            self._transport(edges, src, key).sender(edge_key(src), src.spec))
+                        writes[src.block.name].append((sending[str(src)], src.index, offset))
+                    continue
+                if s_here and self._task_of[src.block.name] == self._task_of[b.name]:
                     inputs[key] = outputs[str(src)]  # the same buffer
                     continue
-                box: Mailbox = Mailbox(f"{src} -> {key}", initial=p.zeros(), initial_tick=0)
+                box: Mailbox = Mailbox(f"{src} -> {key}", initial=p.zeros(),
+                                       initial_tick=0 if s_here else -1)
                 mailboxes[key] = box
                 inputs[key] = p.zeros()
                 reads[b.name].append((box, i))
-                offset = src.block.divisor if src.spec.at_end else 0
-                writes[src.block.name].append((box, src.index, offset))
+                if s_here:
+                    writes[src.block.name].append((box, src.index, offset))
+                    continue
+                expected = None if wait_s <= 0 else lockstep_stamp(
+                    src.block.divisor, offset, position[src.block.name] < position[b.name])
+                receiver = self._transport(edges, src, key).receiver(edge_key(src), src.spec)
+                pulls.setdefault(self._task_of[b.name], []).append(
+                    ReceivingEdge(edge_key(src), key, src.spec, receiver, box,
+                                  expected=expected, wait_s=wait_s))
         taps = self.taps
         tap_info: dict[str, dict[str, str]] = {}
-        tap_of: dict[str, list[tuple[Tap, int]]] = {b.name: [] for b in self._blocks}
-        for e in self._taps:
+        tap_of: dict[str, list[tuple[Tap, int]]] = {b.name: [] for b in here}
+        exported = [e for e in self._taps if e.port.block.name in mine]
+        for e in exported:
             spec = e.port.spec
             tap = taps.add(e.name, (spec.size,), capacity=tap_capacity)
             tap_of[e.port.block.name].append((tap, e.port.index))
             tap_info[e.name] = {"unit": spec.unit, "doc": e.doc}
-        states = {b.name: b.create_state() for b in self._blocks}
+        states = {b.name: b.create_state() for b in here}
         base_period = 1.0 / self.base_rate_hz
         tasks: list[DiagramTask] = []
-        for name in dict.fromkeys(self._task_of[b.name] for b in self._blocks):
-            members = [b for b in self._blocks if self._task_of[b.name] == name]
+        for name in dict.fromkeys(self._task_of[b.name] for b in here):
+            members = [b for b in here if self._task_of[b.name] == name]
             bound = [_Bound(b, states[b.name],
                             Context([inputs[f"{b.name}.{p.name}"] for p in b.inputs],
                                     [outputs[f"{b.name}.{p.name}"] for p in b.outputs],
                                     b.divisor * base_period),
                             reads[b.name], writes[b.name], tap_of[b.name])
                      for b in self._order(members)]
-            tasks.append(DiagramTask(name, members[0].divisor, bound, params))
+            tasks.append(DiagramTask(name, members[0].divisor, bound, params,
+                                     pulls.get(name, ())))
         return Diagram(self.base_rate_hz, tasks, params, taps, tap_info, states, mailboxes,
-                       outputs, {e.name: str(e.port) for e in self._taps})
+                       outputs, {e.name: str(e.port) for e in exported},
+                       [r for rs in pulls.values() for r in rs])
 
-    def _params(self, initial: dict[str, Any]) -> ParamServer:
+    @staticmethod
+    def _transport(edges: EdgeTransport | None, src: PortRef, dst: str) -> EdgeTransport:
+        if edges is None:
+            raise ConfigError(f"diagram: the edge {src} -> {dst} crosses nodes; building one "
+                              "node's part needs a transport (edges=...)")
+        return edges
+
+    def _positions(self) -> dict[str, tuple[int, int]]:
+        """Each block's place in a one-process run: (task index, index in its task's order)."""
+        tasks = list(dict.fromkeys(self._task_of[b.name] for b in self._blocks))
+        pos: dict[str, tuple[int, int]] = {}
+        for ti, name in enumerate(tasks):
+            members = [b for b in self._blocks if self._task_of[b.name] == name]
+            for bi, b in enumerate(self._order(members)):
+                pos[b.name] = (ti, bi)
+        return pos
+
+    def _params(self, initial: dict[str, Any], here: Sequence[Block]) -> ParamServer:
         params = self.params
         owner: dict[str, str] = {}
-        for b in self._blocks:
+        for b in here:
             for p in b.params:
                 if p.name in owner:
                     raise ConfigError(f"diagram: parameter {p.name!r} is declared by both "
@@ -297,6 +372,13 @@ class DiagramBuilder:
                 owner[p.name] = b.name
                 params.declare(p.name, p.spec, initial.pop(p.name, p.initial))
         if initial:
+            elsewhere = {p.name: b for b in self._blocks if b not in here for p in b.params}
+            for name in sorted(initial):
+                if name in elsewhere:
+                    b = elsewhere[name]
+                    raise ConfigError(f"diagram: parameter {name!r} belongs to block {b.name!r}"
+                                      f", which runs on node {self.node_of(b.name)!r}: set it "
+                                      "there")
             raise ConfigError(f"diagram: no block reads parameter(s) {sorted(initial)}")
         return params
 

@@ -70,7 +70,7 @@ _QOS = MappingProxyType({
     Kind.DAC_OUT: (_DROP, _RT), Kind.SENSORS_IN: (_DROP, _RT), Kind.PING: (_DROP, _RT),
     Kind.PONG: (_DROP, _RT), Kind.HEARTBEAT: (_DROP, _DATA), Kind.COMMAND: (_BLOCK, _RT),
     Kind.PARAM_WRITE: (_BLOCK, _DATA), Kind.PARAM_ACK: (_BLOCK, _DATA),
-    Kind.STATUS: (_BLOCK, _DATA), Kind.EXTERNAL: (_BLOCK, _DATA)})
+    Kind.STATUS: (_BLOCK, _DATA), Kind.EXTERNAL: (_BLOCK, _DATA), Kind.SIGNAL: (_DROP, _RT)})
 _RAW_QOS = (_BLOCK, _DATA)
 
 
@@ -365,20 +365,22 @@ class Link:
         return self._session.declare_publisher(self.config.key(topic), express=True,
                                                congestion_control=congestion, priority=priority)
 
-    def publish(self, topic: str, body: Body, *, tick: int) -> Message:
+    def publish(self, topic: str, body: Body, *, tick: int, reliable: bool = False) -> Message:
         """Send `body` on `topic` as data of base tick `tick`; returns the message sent.
 
         Sequence numbers count per topic from 0. The first message on a topic sets its QoS:
         I/O frames, heartbeats and pings are dropped when the send queue is full (a control
         loop wants the next sample, not an old one; the receiver counts it lost); commands,
-        parameters and status wait for room instead.
+        parameters and status wait for room instead, as does any topic first sent `reliable`
+        (a lockstep run, which must not lose a sample).
         """
         if _topic(topic).startswith(_INTERNAL):
             raise ConfigError(f"topic {topic!r}: '{_INTERNAL}...' is reserved for the link")
-        return self._publish(topic, body, tick)
+        return self._publish(topic, body, tick, reliable)
 
-    def _publish(self, topic: str, body: Body, tick: int) -> Message:
-        out = self._outlet(topic, _QOS[body.KIND])
+    def _publish(self, topic: str, body: Body, tick: int, reliable: bool = False) -> Message:
+        congestion, priority = _QOS[body.KIND]
+        out = self._outlet(topic, (_BLOCK if reliable else congestion, priority))
         with out.lock:
             msg = Message(body, self.node_id, out.seq, tick, self._clock(), self._flags)
             data = encode(msg, self.config.max_message_bytes)

@@ -100,6 +100,7 @@ class Kind(enum.IntEnum):
     PING = 8
     PONG = 9
     EXTERNAL = 10
+    SIGNAL = 11
 
 
 class NodeState(enum.IntEnum):
@@ -372,21 +373,21 @@ def commands_for(inbox: _Polled, node_id: int) -> Iterator[CommandCode]:
             yield m.body.command
 
 
-def _param_value(value: Any) -> np.ndarray | str:
+def _param_value(value: Any, what: str = "parameter") -> np.ndarray | str:
     """A read-only little-endian-typed array of a supported dtype, or a str."""
     if isinstance(value, str):
-        return _text(value, DEFAULT_MAX_BYTES, "parameter string value")
+        return _text(value, DEFAULT_MAX_BYTES, f"{what} string value")
     try:
         a = np.array(value, copy=True)
     except (ValueError, TypeError) as e:
-        raise MessageError(Reason.BAD_PAYLOAD, f"parameter value is not an array ({e})") from None
+        raise MessageError(Reason.BAD_PAYLOAD, f"{what} value is not an array ({e})") from None
     dt = _FROM_NP.get(a.dtype.newbyteorder("="))
     if dt is None:
         ok = ", ".join(str(d) for d in _NP_DTYPES.values())
-        raise MessageError(Reason.BAD_PAYLOAD, f"parameter dtype {a.dtype} is not one of {ok}")
+        raise MessageError(Reason.BAD_PAYLOAD, f"{what} dtype {a.dtype} is not one of {ok}")
     _check_ndim(a.ndim)
     if a.dtype.kind == "f" and not np.isfinite(a).all():
-        raise MessageError(Reason.NON_FINITE, "parameter value has NaN or Inf elements")
+        raise MessageError(Reason.NON_FINITE, f"{what} value has NaN or Inf elements")
     a = a.astype(_NP_DTYPES[dt].newbyteorder("="), copy=False)
     a.flags.writeable = False
     return a
@@ -579,11 +580,53 @@ class External:
         return cls(op, r.take(len(r.buf) - r.pos, "external data"))
 
 
+@dataclass(frozen=True, slots=True, eq=False)
+class Signal:
+    """The value of a diagram edge between two nodes (`brahma.blocks.remote`): a vector of
+    one port's dtype (float64 or int64 on the wire, finite); the header's tick is the tick
+    the diagram stamped it with."""
+
+    KIND: ClassVar[Kind] = Kind.SIGNAL
+    values: np.ndarray
+
+    def __post_init__(self) -> None:
+        a = _param_value(self.values, "signal")
+        if (isinstance(a, str) or a.ndim != 1 or a.dtype.kind not in "fi" or a.itemsize != 8
+                or a.size > 0xFFFF):
+            raise MessageError(Reason.BAD_PAYLOAD, "signal values: expected a vector of "
+                               f"at most 65535 float64 or int64, got {getattr(a, 'dtype', 'str')} "
+                               f"of shape {getattr(a, 'shape', ())}")
+        object.__setattr__(self, "values", a)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Signal):
+            return NotImplemented
+        return (self.values.dtype == other.values.dtype
+                and self.values.tobytes() == other.values.tobytes())
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def pack(self) -> bytes:
+        dt = _FROM_NP[self.values.dtype.newbyteorder("=")]
+        return struct.pack("<BH", dt, self.values.size) + self.values.astype(
+            _NP_DTYPES[dt], copy=False).tobytes()
+
+    @classmethod
+    def unpack(cls, r: _Reader) -> Signal:
+        dt = _enum(DType, r.one("B", "dtype"), "signal dtype")
+        if dt not in (DType.F64, DType.I64):
+            raise MessageError(Reason.BAD_PAYLOAD, f"signal dtype {dt.name}: expected F64 or I64")
+        n = r.one("H", "signal size")
+        raw = r.take(8 * n, f"{n} signal values")
+        r.end()
+        return cls(np.frombuffer(raw, dtype=_NP_DTYPES[dt]))
+
+
 Body = (DacOut | SensorsIn | Heartbeat | Command | ParamWrite | ParamAck | Status | Ping | Pong
-        | External)
+        | External | Signal)
 BODIES: Mapping[Kind, type[Body]] = MappingProxyType({
     b.KIND: b for b in (DacOut, SensorsIn, Heartbeat, Command, ParamWrite, ParamAck, Status,
-                        Ping, Pong, External)})
+                        Ping, Pong, External, Signal)})
 
 
 # --------------------------------------------------------------------------- envelope

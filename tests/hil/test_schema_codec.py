@@ -53,6 +53,8 @@ BODIES = [
     Status(Severity.FAULT, NodeState.FAULT, 42, "overrun of the 4 ms task\nsecond line"),
     Ping(2),
     Pong(1, 2**64 - 1, -(2**63)),
+    sch.Signal(np.array([0.25, -1e300, 3.0])),
+    sch.Signal(np.array([-(2**63), 7], dtype=np.int64)),
 ]
 
 
@@ -171,6 +173,10 @@ def test_every_single_bit_flip_is_caught():
     (Kind.PARAM_WRITE, b"\x00\x01\x00" + bytes(8), Reason.BAD_PAYLOAD, "non-blank"),
     (Kind.STATUS, b"\x00\x00\x00\x00\x01\x00\x07", Reason.BAD_PAYLOAD, "control characters"),
     (Kind.PONG, struct.pack("<HQq", 0xFFFF, 0, 0), Reason.OUT_OF_RANGE, "ping node 65535"),
+    (Kind.SIGNAL, struct.pack("<BHd", 1, 1, float("inf")), Reason.NON_FINITE, "signal value"),
+    (Kind.SIGNAL, struct.pack("<BHd", 2, 1, 0.0), Reason.BAD_PAYLOAD, "expected F64 or I64"),
+    (Kind.SIGNAL, struct.pack("<BHd", 1, 2, 0.0), Reason.BAD_PAYLOAD, "too short for 2 signal"),
+    (Kind.SIGNAL, struct.pack("<BHdB", 1, 1, 0.0, 0), Reason.BAD_PAYLOAD, "1 bytes after"),
 ])
 def test_well_framed_bad_payloads(kind, payload, reason, words):
     with pytest.raises(MessageError, match=words) as e:
@@ -218,6 +224,9 @@ def test_non_bytes_input_is_a_message_error():
     (lambda: ParamWrite("", 1.0), Reason.BAD_PAYLOAD, "non-blank"),
     (lambda: ParamWrite("x" * 256, 1.0), Reason.BAD_PAYLOAD, "at most 255"),
     (lambda: Heartbeat(17), Reason.BAD_PAYLOAD, "node state 17"),
+    (lambda: sch.Signal(np.zeros((2, 2))), Reason.BAD_PAYLOAD, "vector"),
+    (lambda: sch.Signal(np.zeros(2, dtype=np.float32)), Reason.BAD_PAYLOAD, "float64 or int64"),
+    (lambda: sch.Signal([1.0, float("nan")]), Reason.NON_FINITE, "signal value"),
     (lambda: Command(CommandCode.STOP, 70000), Reason.OUT_OF_RANGE, "target node"),
     (lambda: Status(Severity.INFO, NodeState.READY, text=1), Reason.BAD_PAYLOAD, "a str"),
     (lambda: Message(DacOut(()), 65535, 0, 0, 0), Reason.BAD_HEADER, "node id"),

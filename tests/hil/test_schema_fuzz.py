@@ -43,6 +43,9 @@ bodies = st.one_of(
               st.integers(0, 0xFFFF), text),
     st.builds(sch.Ping, st.integers(0, sch.BROADCAST)),
     st.builds(sch.External, st.integers(0, 255), st.binary(max_size=40)),
+    st.lists(finite, max_size=5).map(lambda v: sch.Signal(np.array(v, dtype=float))),
+    st.lists(st.integers(-(2**63), 2**63 - 1), max_size=5).map(
+        lambda v: sch.Signal(np.array(v, dtype=np.int64))),
     st.builds(sch.Pong, st.integers(0, sch.BROADCAST - 1), st.integers(0, 2**64 - 1),
               st.integers(-(2**63), 2**63 - 1)))
 
