@@ -45,6 +45,7 @@ from websockets.sync.client import connect as ws_connect
 
 from brahma.hil.rig import load_rig
 from brahma.host.client import ExternalModeClient
+from brahma.rt.machine import proc_status
 
 TOKEN = "soak-token"
 PARAM = "reference.amplitude"
@@ -52,13 +53,8 @@ PARAM = "reference.amplitude"
 
 def rss_mb(pid: int) -> float | None:
     """VmRSS of a live process (MB = 2**20 bytes), None once it is gone."""
-    try:
-        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024
-    except OSError:
-        return None
-    return None
+    kib = proc_status(pid).get("VmRSS")
+    return None if kib is None else kib / 1024
 
 
 def children(ppid: int) -> dict[int, list[str]]:

@@ -31,6 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
+from brahma.rt.machine import cpu_times
+
 NATIVE = Path(__file__).resolve().parent / "native"
 PROGRAMS = {"probe_periodic": ("probe_periodic.c", "probe_common.c"),
             "probe_udp": ("probe_udp.c", "probe_common.c")}
@@ -70,13 +72,6 @@ def compile_probe() -> dict[str, Path]:
         built[name] = out / name
     _built.update(built)
     return _built
-
-
-def cpu_times() -> tuple[int, int]:
-    """(steal, total) jiffies over all CPUs, from the 'cpu' line of /proc/stat."""
-    fields = [int(v) for v in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
-    guest = sum(fields[8:10])  # guest time is counted in user/nice already
-    return (fields[7] if len(fields) > 7 else 0), sum(fields) - guest
 
 
 @dataclass(frozen=True)

@@ -373,6 +373,16 @@ class RemoteController(Block):
     def send_command(self, code: CommandCode) -> None:
         self.link.publish(COMMAND_TOPIC, Command(code, self.controller_node), tick=self.tick)
 
+    def timing_facts(self) -> dict[str, Any]:
+        """The remote loop's part of the run's timing certificate: sensor frame sent -> its
+        command received (summary and histogram), the watchdog's deadline and its trips."""
+        events = self.watchdog.events
+        return {"sensor_to_command": self.rtt.summary() | {"histogram": self.rtt.histogram()},
+                "watchdog_deadline_s": self.watchdog.limit_ticks * self.base_period_s,
+                "watchdog_trips": sum(e.kind == "trip" for e in events),
+                "watchdog_halts": sum(e.kind == "halt" for e in events),
+                "lag_holds": sum(e["event"] == "lag" for e in self.events)}
+
     def summary(self) -> dict[str, Any]:
         """Commands, delays, round trips and the controller -> target stream, JSON-ready."""
         stats = self._commands.stats(self.controller_node)

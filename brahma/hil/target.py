@@ -67,7 +67,9 @@ from brahma.rt import (
     Tap,
     Task,
 )
+from brahma.rt.machine import MachineWindow
 from brahma.rt.rtsetup import ThreadRestore, apply_thread, restore_thread
+from brahma.rt.stats import LATENCY_EDGES_S
 
 PLANT_TAPS = ("joint_angle", "motor_angle", "voltage", "motor_torque")
 __all__ = ["CONTROLLER_TAPS", "PLANT_TAPS", "Target", "TargetOptions", "TargetResult"]
@@ -127,6 +129,7 @@ class TargetResult:
     trace_dropped: dict[str, int]
     errors: list[str]
     helper_fifo: Applied | None = None  # SCHED_FIFO of the log writer and pump threads
+    certificate: dict[str, Any] = field(default_factory=dict)  # `timing_certificate`
 
     @property
     def ok(self) -> bool:
@@ -152,7 +155,8 @@ class TargetResult:
                     "task": r.fault.task, "tick": r.fault.tick, "message": r.fault.message},
                 "safe_state_errors": list(r.safe_state_errors),
                 "plant_ticks_lost": self.plant_lost,
-                "counts_state_offset_ticks": {str(k): v for k, v in self.offsets().items()}}
+                "counts_state_offset_ticks": {str(k): v for k, v in self.offsets().items()},
+                "certificate": self.certificate}
 
     def summary(self) -> str:
         """The printed summary: timing per task, RT settings, lag, tracking, outputs."""
@@ -167,6 +171,8 @@ class TargetResult:
             h = self.helper_fifo
             lines.append(f"[log writer, log pump threads] SCHED_FIFO: "
                          f"{'ok' if h.ok else 'FAILED'} ({h.detail})")
+        if self.certificate:
+            lines.append(certificate_line(self.certificate))
         if self.plant_lost:
             lines.append(f"plant ticks lost to skipped ticks: {self.plant_lost} (the plant's "
                          "simulated time is that far behind the tick clock)")
@@ -192,6 +198,49 @@ class TargetResult:
             lines.append(r.fault.traceback.rstrip())
         lines.extend(f"error: {e}" for e in self.errors)
         return "\n".join(lines)
+
+
+def timing_certificate(run: RunResult, machine: dict[str, Any],
+                       controller: dict[str, Any] | None) -> dict[str, Any]:
+    """What every run's report carries (issue 12): the tick's wake-up latency (histogram over
+    `LATENCY_EDGES_S`, percentiles), overruns and skipped activations per task, the remote
+    loop's sensor-to-command latency and watchdog trips (`controller`, a rig with a controller
+    node), and the machine's load, steal and this process's memory over the run."""
+    lat = None if run.tick is None else run.tick.latency
+    return {"latency_edges_s": list(LATENCY_EDGES_S), "realtime": run.realtime,
+            "wake_latency": None if lat is None else asdict(lat),
+            "overruns": {t.name: t.overruns for t in run.reports()},
+            "skipped": {t.name: t.skipped for t in run.reports()},
+            **(controller or {}), "machine": machine}
+
+
+def certificate_line(c: dict[str, Any]) -> str:
+    """The certificate in one line of the printed summary."""
+    def ms(v: float | None) -> str:
+        return "-" if v is None else f"{v * 1e3:.2f}"
+
+    parts = []
+    lat = c.get("wake_latency")
+    if lat:
+        parts.append(f"wake-up p50/p99/max {ms(lat['p50_s'])}/{ms(lat['p99_s'])}/"
+                     f"{ms(lat['max_s'])} ms")
+    s2c = c.get("sensor_to_command")
+    if s2c and s2c.get("count"):
+        parts.append(f"sensor-to-command p50/p99/max {ms(s2c['p50_s'])}/{ms(s2c['p99_s'])}/"
+                     f"{ms(s2c['max_s'])} ms")
+    if "watchdog_trips" in c:
+        parts.append(f"{c['watchdog_trips']} watchdog trip(s) (deadline "
+                     f"{ms(c['watchdog_deadline_s'])} ms)")
+    m = c.get("machine") or {}
+    if m:
+        steal = m.get("steal_pct")
+        mem = m.get("memory_bytes") or {}
+        parts.append("load " + "/".join(f"{x:.2f}" for x in m["load_avg_start"]) + " -> "
+                     + "/".join(f"{x:.2f}" for x in m["load_avg_end"])
+                     + ("" if steal is None else f", steal {steal:.1f} %")
+                     + "".join(f", {k.replace('_', ' ')} {v / 2**20:.0f} MiB"
+                               for k, v in mem.items()))
+    return "timing certificate: " + "; ".join(parts)
 
 
 def _maxabs(a: np.ndarray) -> float:
@@ -279,6 +328,7 @@ class Target:
             self.executive.add_task(FunctionTask("log", self._drain), divisor=drain_every)
         self.executive.add_safe_state(self._safe_state)
         self._ran = False
+        self._machine: dict[str, Any] = {}  # the machine over the run (`MachineWindow`)
         self._stop_requested = threading.Event()
 
     @property
@@ -383,7 +433,9 @@ class Target:
                        opt.status_every_s, drain=opt.realtime)
             if self._stop_requested.is_set():
                 self.executive.request_stop()
+            window = MachineWindow.start()
             result = self.executive.run(duration_s=duration_s)
+            self._machine = window.stop()
         finally:
             try:
                 pump.stop()
@@ -495,5 +547,6 @@ class Target:
             param_changes=pump.param_changes, param_changes_lost=pump.param_changes_lost,
             trace_path=self.options.trace_path,
             trace_dropped={} if run.trace is None else run.trace.dropped(), errors=errors,
-            helper_fifo=helper)
+            helper_fifo=helper, certificate=timing_certificate(
+                run, self._machine, getattr(self.controller, "timing_facts", dict)()))
 

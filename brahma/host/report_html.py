@@ -180,6 +180,42 @@ def timing_rows(timing: dict[str, Any] | None) -> list[list[Any]]:
     return rows
 
 
+def certificate_rows(cert: dict[str, Any] | None) -> list[list[Any]]:
+    """The timing certificate's histograms, one row per latency bin: its range (us), the tick's
+    wake-ups and the sensor-to-command round trips in it."""
+    if not cert:
+        return []
+    edges = [e * 1e6 for e in cert.get("latency_edges_s", [])]
+    wake = (cert.get("wake_latency") or {}).get("histogram") or []
+    s2c = (cert.get("sensor_to_command") or {}).get("histogram") or []
+    rows = []
+    for i, lo in enumerate(edges):
+        hi = f"{edges[i + 1]:g}" if i + 1 < len(edges) else "inf"
+        rows.append([f"[{lo:g}, {hi})", wake[i] if i < len(wake) else None,
+                     s2c[i] if i < len(s2c) else None])
+    return rows
+
+
+def certificate_facts(cert: dict[str, Any] | None) -> list[list[Any]]:
+    """The certificate's counts and the machine's state over the run."""
+    if not cert:
+        return []
+    m = cert.get("machine") or {}
+    mem = m.get("memory_bytes") or {}
+    rows = [["overruns per task", cert.get("overruns")],
+            ["skipped activations per task", cert.get("skipped")]]
+    if "watchdog_trips" in cert:
+        rows += [["watchdog deadline (ms)", cert["watchdog_deadline_s"] * 1e3],
+                 ["watchdog trips / halts", f"{cert['watchdog_trips']} / "
+                                            f"{cert.get('watchdog_halts')}"],
+                 ["lag guard holds", cert.get("lag_holds")]]
+    rows += [["load average at the start (1/5/15 min)", m.get("load_avg_start")],
+             ["load average at the end", m.get("load_avg_end")],
+             ["CPU steal over the run (%)", m.get("steal_pct")], ["CPUs", m.get("cpus")]]
+    rows += [[f"target memory: {k.replace('_', ' ')} (MiB)", v / 2**20] for k, v in mem.items()]
+    return rows
+
+
 def link_rows(link: dict[str, Any] | None,
               controller: dict[str, Any] | None = None) -> list[list[Any]]:
     """Per direction: messages, lost, one-way latency p50/p99/max (us). The target -> controller
@@ -234,6 +270,11 @@ def write_report(run_dir: Path, analysis: RunAnalysis, facts: dict[str, Any]) ->
         ["task", "divisor", "runs", "overruns", "skipped", "exec mean us", "exec p99 us",
          "exec max us", "latency p50 us", "latency p99 us", "latency max us"],
         timing_rows(a.timing)))
+    cert = (a.timing or {}).get("certificate")
+    if cert:
+        parts.append("<h2>Timing certificate</h2>" + _table(["", ""], certificate_facts(cert))
+                     + _table(["latency (us)", "tick wake-ups", "sensor-to-command"],
+                              certificate_rows(cert)))
     parts.append("<h2>Link: latency and loss per direction</h2>" + _table(
         ["stream", "messages", "lost", "duplicates", "p50 us", "p99 us", "max us"],
         link_rows(a.link, a.controller)))

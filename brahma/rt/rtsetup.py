@@ -14,6 +14,8 @@ import os
 import sys
 from dataclasses import dataclass, field
 
+from brahma.rt.machine import proc_status
+
 _MCL_CURRENT = 1
 _MCL_FUTURE = 2
 _PR_SET_TIMERSLACK = 29
@@ -204,14 +206,7 @@ class ProcessRestore:
 
 def locked_memory_kib() -> int | None:
     """VmLck of this process from /proc/self/status (kB), or None where there is no such file."""
-    try:
-        with open("/proc/self/status") as f:
-            for line in f:
-                if line.startswith("VmLck:"):
-                    return int(line.split()[1])
-    except OSError:
-        return None
-    return None
+    return proc_status().get("VmLck")
 
 
 def apply_process(settings: RtSettings) -> tuple[Applied, Applied, ProcessRestore]:

@@ -20,15 +20,31 @@ class ExecSummary:
     max_s: float
 
 
+# Bin edges of a latency histogram (s): the 8 ms edge is the rig's watchdog (2 controller
+# periods); the last bin holds everything from 100 ms on.
+LATENCY_EDGES_S = (0.0, 50e-6, 100e-6, 200e-6, 500e-6, 1e-3, 2e-3, 4e-3, 8e-3, 16e-3, 32e-3,
+                   100e-3)
+
+
+def latency_histogram(samples_ns: np.ndarray) -> tuple[int, ...]:
+    """Counts per bin of LATENCY_EDGES_S ([e_i, e_i+1), the last one open); negative samples
+    (a step that started before its release) count in the first bin."""
+    edges = np.asarray(LATENCY_EDGES_S) * 1e9
+    idx = np.searchsorted(edges, np.asarray(samples_ns, dtype=np.float64), side="right") - 1
+    return tuple(int(c) for c in np.bincount(np.clip(idx, 0, None), minlength=len(edges)))
+
+
 @dataclass(frozen=True)
 class LatencySummary:
-    """Wake-up latency (start of the step minus its release time), seconds."""
+    """Wake-up latency (start of the step minus its release time), seconds; `histogram`: counts
+    per bin of LATENCY_EDGES_S over the kept samples."""
 
     count: int
     p50_s: float
     p99_s: float
     p999_s: float
     max_s: float
+    histogram: tuple[int, ...] = ()
 
 
 class TimingRecorder:
@@ -98,4 +114,4 @@ class TimingRecorder:
         p50, p99, p999 = np.percentile(kept, [50, 99, 99.9])
         return LatencySummary(count=self.latency_count, p50_s=float(p50) * 1e-9,
                               p99_s=float(p99) * 1e-9, p999_s=float(p999) * 1e-9,
-                              max_s=self.lat_max_ns * 1e-9)
+                              max_s=self.lat_max_ns * 1e-9, histogram=latency_histogram(kept))

@@ -18,6 +18,8 @@ from typing import Any
 
 import numpy as np
 
+from brahma.rt.stats import latency_histogram
+
 DEFAULT_WINDOW = 1024
 DEFAULT_CAPACITY = 8192
 
@@ -81,6 +83,10 @@ class LatencyRecorder:
     def summary(self) -> dict[str, Any]:
         """count, and min/mean/p50/p90/p99/p99.9/max in seconds (None without samples)."""
         return self.frozen().summary()
+
+    def histogram(self) -> tuple[int, ...]:
+        """Counts per bin of `brahma.rt.stats.LATENCY_EDGES_S` over the kept samples."""
+        return latency_histogram(self.samples_ns())
 
     def frozen(self) -> _LatencySnapshot:
         """The figures as of now (a copy: cheap, for under a writer's lock; `summary` of it

@@ -117,6 +117,14 @@ def test_classical_with_the_dashboard(tmp_path):
     assert remote["controller_to_target"]["received"] >= 0.9 * frames
     assert remote["counts"]["commands"] > 0.5 * frames
     assert a.controller is not None and a.controller["exit_reason"] == "STOP command"
+    # the timing certificate: the round trips and the watchdog's trips, in the log and report
+    cert = a.timing["certificate"]
+    s2c = cert["sensor_to_command"]
+    assert s2c["count"] == remote["rtt"]["count"] > 0 and sum(s2c["histogram"]) == s2c["count"]
+    assert cert["watchdog_trips"] == sum(e.get("event") == "trip" for e in a.events)
+    assert cert["watchdog_deadline_s"] == pytest.approx(0.008)  # W 2 x 4 ms
+    assert cert["wake_latency"] is None  # as fast as possible: no release times
+    assert "Timing certificate" in report and "sensor-to-command" in report
     assert text.count("[run] t ") >= 1  # progress lines while it ran
 
 

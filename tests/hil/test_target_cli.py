@@ -108,6 +108,28 @@ def test_realtime_run_prints_the_summary(realtime_run):
     assert "[target] t" in proc.stderr  # the status lines
 
 
+def test_realtime_run_carries_its_timing_certificate(realtime_run):
+    """The log's summary record holds the certificate (issue 12): the tick's wake-up latency
+    histogram over every tick, overruns per task, the machine's load, steal and memory; the
+    printed summary says it in one line."""
+    proc, path, _ = realtime_run
+    summary = [t for t in read_log(path).timing if t.get("kind") == "summary"][-1]
+    cert = summary["certificate"]
+    wake = cert["wake_latency"]
+    tick = summary["tasks"]["<tick>"]
+    assert wake["count"] == tick["activations"] == 2500 and sum(wake["histogram"]) == 2500
+    assert len(wake["histogram"]) == len(cert["latency_edges_s"])
+    assert wake["max_s"] >= cert["latency_edges_s"][max(
+        i for i, c in enumerate(wake["histogram"]) if c)]  # the max lies in the last bin used
+    assert cert["overruns"] == {t: summary["tasks"][t]["overruns"] for t in summary["tasks"]}
+    m = cert["machine"]
+    assert len(m["load_avg_start"]) == len(m["load_avg_end"]) == 3 and m["cpus"] >= 1
+    assert m["memory_bytes"]["resident"] > 10 * 2**20 and m["window_s"] > 2.0
+    assert "sensor_to_command" not in cert  # no controller node in this run
+    assert re.search(r"timing certificate: wake-up p50/p99/max [\d.]+/[\d.]+/[\d.]+ ms; "
+                     r"load [\d./]+ -> [\d./]+", proc.stdout)
+
+
 def test_realtime_run_log_holds_every_tap_and_parameter(realtime_run):
     check_log_structure(realtime_run[1])
 

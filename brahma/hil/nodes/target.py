@@ -347,7 +347,8 @@ class RigTarget:
                     "errors": r.errors, "log": str(r.log_path) if r.log_path else None,
                     "log_samples": r.log_samples, "log_dropped": r.log_dropped,
                     "final_max_abs_joint_error_rad":
-                        float(abs(r.final_joint_error).max()) if r.final_joint_error.size else 0}
+                        float(abs(r.final_joint_error).max()) if r.final_joint_error.size else 0,
+                    "certificate": r.certificate}
         if self._error is not None:
             out["error"] = f"{type(self._error).__name__}: {self._error}"
         out["link"] = self.link_summary()
