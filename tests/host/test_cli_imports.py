@@ -23,8 +23,8 @@ from brahma.host import cli, commands
 # top-level packages that cost 0.1-2 s of imports each; no parser needs them
 HEAVY = ("pinocchio", "zenoh", "matplotlib", "scipy", "control", "mujoco", "starlette",
          "uvicorn", "sympy", "numpy", "mcap")
-COMMANDS = ("controller", "dashboard", "design", "device", "export", "ext", "linearize", "log",
-            "reproduce", "run", "target")
+COMMANDS = ("codegen", "controller", "dashboard", "design", "device", "export", "ext",
+            "linearize", "log", "reproduce", "run", "target")
 # (heavy owner, constant a parser shows, the light module that defines it)
 LIGHT_CONSTANTS = (
     ("brahma.model.plant", "COUPLINGS", "brahma.model.choices"),
