@@ -19,6 +19,9 @@ HALT_PERIODS = 5
 MAX_LAG_S = 0.1  # a tick this far behind real time: 0 V (`watchdog.LagGuard`)
 FIRST_COMMAND_S = 2.0  # the watchdog's allowance for the controller node's first command
 STALE_AFTER = 50  # reads (and base periods) without a device sample: a stale stream
+ACTIVATE_TIMEOUT_S = 10.0  # a device board's wait for its node's first sample (activate)
+SYNC_TIMEOUT_S = 0.01  # lockstep in real time: a read's wait for the reply to its DAC frame
+OFFLINE_SYNC_TIMEOUT_S = 1.0  # the same in a run as fast as possible (no deadline to keep)
 READY_TIMEOUT_S = 60.0  # how long a node may take to come up (READY)
 STOP_GRACE_S = 5.0  # between the steps of a node's stop (its end, SIGINT, SIGTERM, SIGKILL)
 

@@ -47,7 +47,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from brahma.hil.defaults import DEVICE_MODES, STALE_AFTER
+from brahma.hil.defaults import ACTIVATE_TIMEOUT_S, DEVICE_MODES, STALE_AFTER, SYNC_TIMEOUT_S
 from brahma.io.counter import to_register
 from brahma.io.dac import DacBoard
 from brahma.io.driver import LifecycleState
@@ -224,13 +224,14 @@ class DeviceQuadrature(QuadratureBoard):
     channel -> device channel, e.g. {2: 6} for the device on DAC channel 6), mode
     ("free" | "lockstep"), stale_after (reads, default STALE_AFTER: 50), stale_after_s (wall
     time without a sample as well, default 0: reads only), sync_timeout_s (lockstep, default
-    0.01), activate_timeout_s (default 10). Lockstep needs the paired `dac`.
+    SYNC_TIMEOUT_S: 0.01), activate_timeout_s (default ACTIVATE_TIMEOUT_S: 10). Lockstep needs
+    the paired `dac`.
     """
 
     param_defaults: ClassVar[Mapping[str, Any]] = MappingProxyType({
         **QuadratureBoard.param_defaults, "channels": (0,), "mode": "free",
-        "stale_after": STALE_AFTER, "stale_after_s": 0.0, "sync_timeout_s": 0.01,
-        "activate_timeout_s": 10.0})
+        "stale_after": STALE_AFTER, "stale_after_s": 0.0, "sync_timeout_s": SYNC_TIMEOUT_S,
+        "activate_timeout_s": ACTIVATE_TIMEOUT_S})
 
     def __init__(self, link: Link, dac: DeviceDac | None = None, name: str | None = None) -> None:
         super().__init__(name or "device-IP-Quadrature")

@@ -72,6 +72,10 @@ NODE_MODULES = {"target": "brahma.hil.nodes.target",
 NODE_COMMAND = "brahma.host.node_command"
 # (endpoint, token, *, rig, timeout_s) -> a client with close(): ExternalModeClient.connect
 ClientFactory = Callable[..., Any]
+# a progress call that failed this shortly (s) before the target ended is not reported: the
+# target closes its External Mode server, then exits (so the last status request of a run can
+# go unanswered); measured: 0.07-0.19 s from the failed request's timeout to the exit, loaded
+PROGRESS_END_S = 2.0
 
 
 @dataclass(frozen=True)
@@ -368,13 +372,17 @@ class Launcher:
 
     # ---- supervise
     def supervise(self, deadline_s: float | None = None) -> Outcome:
-        """Until the target ends (or `deadline_s` passes, or Ctrl-C): then stop the rest."""
+        """Until the target ends (or `deadline_s` passes, or Ctrl-C): then stop the rest. A
+        failed `progress` call is an event, unless the target ends within PROGRESS_END_S."""
         target = self.nodes[self.plan.target.name]
         dead: set[str] = set()
         interrupted = False
         reason = "target ended"
         limit = None if deadline_s is None else time.monotonic() + deadline_s
         next_progress = time.monotonic() + self.progress_every_s
+        # progress failures not reported yet, (when, text): one the target's end follows within
+        # PROGRESS_END_S is that end (its External Mode server closes before the process exits)
+        failures: list[tuple[float, str]] = []
         try:
             while target.returncode is None:
                 for name, node in self.nodes.items():
@@ -383,6 +391,8 @@ class Launcher:
                         dead.add(name)
                         self._event(f"node {name!r} ({node.spec.role}) ended: "
                                     f"{describe_exit(code)}")
+                while failures and time.monotonic() - failures[0][0] > PROGRESS_END_S:
+                    self._event(failures.pop(0)[1])
                 if limit is not None and time.monotonic() > limit:
                     reason = f"supervision deadline of {deadline_s} s passed"
                     break
@@ -391,12 +401,18 @@ class Launcher:
                     try:
                         self.progress(self)
                     except Exception as e:  # progress is informative only
-                        self._event(f"progress: {type(e).__name__}: {e}")
+                        failures.append((time.monotonic(), f"progress: {type(e).__name__}: {e}"))
+                    else:  # the target answers again: the failures were not its end
+                        while failures:
+                            self._event(failures.pop(0)[1])
                 time.sleep(0.05)
         except KeyboardInterrupt:
             interrupted = True
             reason = "interrupted (Ctrl-C)"
             self._event("Ctrl-C: stopping the rig (target first)")
+        if target.returncode is None:  # not the target's end (a deadline, Ctrl-C)
+            for _, text in failures:
+                self._event(text)
         if target.returncode is not None and target.spec.name not in dead:
             self._event(f"node {target.spec.name!r} (target) ended: "
                         f"{describe_exit(target.returncode)}")

@@ -15,7 +15,7 @@ import numpy as np
 
 from brahma.blocks.sim_boards import SimBoardSet
 from brahma.errors import ConfigError
-from brahma.hil.defaults import STALE_AFTER
+from brahma.hil.defaults import ACTIVATE_TIMEOUT_S, STALE_AFTER, SYNC_TIMEOUT_S
 from brahma.hil.device_board import DeviceDac, DeviceQuadrature
 from brahma.io.dac import DacBoard
 from brahma.io.driver import LifecycleState
@@ -47,7 +47,8 @@ class RigBoardSet:
     def __init__(self, n_joints: int, encoder: EncoderModel, *, link: Link | None = None,
                  devices: dict[int, int] | None = None, device_mode: str = "free",
                  stale_after: int = STALE_AFTER, stale_after_s: float = 0.0,
-                 activate_timeout_s: float = 10.0, sync_timeout_s: float = 0.01) -> None:
+                 activate_timeout_s: float = ACTIVATE_TIMEOUT_S,
+                 sync_timeout_s: float = SYNC_TIMEOUT_S) -> None:
         self.sim = SimBoardSet(n_joints, encoder)
         self.n_joints = n_joints
         self.encoder = encoder

@@ -1,7 +1,8 @@
 """The thesis reproductions run the project's rigs (issue 11, "one rig model for every run"): no
 module under brahma/experiments/ defines an executive task (a class with a `step(self, tick,
-t)` method) or builds its own `Executive`; a rig is a diagram of `brahma.blocks` (or the
-production target). The source is parsed (`ast`), not imported."""
+t)` method, or a subclass of `brahma.rt`'s `Task` or `FunctionTask`), makes one from a function
+(`FunctionTask(...)`) or builds its own `Executive`; a rig is a diagram of `brahma.blocks` (or
+the production target). The source is parsed (`ast`), not imported."""
 
 from __future__ import annotations
 
@@ -10,36 +11,45 @@ from pathlib import Path
 
 EXPERIMENTS = Path(__file__).resolve().parents[2] / "brahma" / "experiments"
 TASK_ARGS = ["self", "tick", "t"]
-EXECUTIVE_MODULES = ("brahma.rt", "brahma.rt.executive")
+RT_MODULES = ("brahma.rt", "brahma.rt.executive", "brahma.rt.task")
+TASK_CLASSES = ("Task", "FunctionTask")
 
 
-def _executive_names(tree: ast.Module) -> set[str]:
-    """Names this module binds to `brahma.rt`'s Executive (`Executive`, or an alias)."""
-    names = {"Executive"}
+def _names(tree: ast.Module, wanted: tuple[str, ...]) -> set[str]:
+    """Names this module binds to `brahma.rt`'s `wanted` (the names themselves, or aliases)."""
+    names = set(wanted)
     for node in ast.walk(tree):
-        if isinstance(node, ast.ImportFrom) and node.module in EXECUTIVE_MODULES:
-            names |= {a.asname or a.name for a in node.names if a.name == "Executive"}
+        if isinstance(node, ast.ImportFrom) and node.module in RT_MODULES:
+            names |= {a.asname or a.name for a in node.names if a.name in wanted}
     return names
+
+
+def _called(node: ast.expr) -> str | None:
+    """The name a call or a base class refers to: `f` of f(...) or of mod.f(...)."""
+    return node.id if isinstance(node, ast.Name) else node.attr if isinstance(
+        node, ast.Attribute) else None
 
 
 def own_tasks(source: str, where: str) -> list[str]:
     """Each task class and each `Executive(...)` call in `source`, as "where:line: what"."""
     tree = ast.parse(source)
-    executive = _executive_names(tree)
+    executive, tasks = _names(tree, ("Executive",)), _names(tree, TASK_CLASSES)
     found = []
     for node in ast.walk(tree):
         if isinstance(node, ast.ClassDef):
+            found += [f"{where}:{node.lineno}: class {node.name} is a task ({_called(b)})"
+                      for b in node.bases if _called(b) in tasks]
             for item in node.body:
                 if isinstance(item, ast.FunctionDef | ast.AsyncFunctionDef) and \
                         item.name == "step" and [a.arg for a in item.args.args] == TASK_ARGS:
                     found.append(f"{where}:{item.lineno}: class {node.name} has a task's "
                                  "step(self, tick, t)")
         elif isinstance(node, ast.Call):
-            f = node.func
-            name = f.id if isinstance(f, ast.Name) else f.attr if isinstance(
-                f, ast.Attribute) else None
+            name = _called(node.func)
             if name in executive:
                 found.append(f"{where}:{node.lineno}: builds its own Executive ({name}(...))")
+            elif name in tasks:
+                found.append(f"{where}:{node.lineno}: makes its own task ({name}(...))")
     return sorted(found)
 
 
@@ -55,6 +65,7 @@ def test_the_checker_finds_tasks_and_executives_and_passes_blocks() -> None:
     source = '''
 from brahma.rt import Executive as Ex
 import brahma.rt as rt
+from brahma.rt.task import FunctionTask as Fn
 
 class PlantTask:
     def step(self, tick, t):
@@ -68,9 +79,21 @@ def run():
     Ex(None)
     rt.Executive(None)
     Executive = None
+
+class Motor(rt.Task):
+    pass
+
+class Logger(Fn):
+    pass
+
+def more():
+    rt.FunctionTask("log", print)
 '''
     assert own_tasks(source, "m.py") == [
-        "m.py:14: builds its own Executive (Ex(...))",
-        "m.py:15: builds its own Executive (Executive(...))",
-        "m.py:6: class PlantTask has a task's step(self, tick, t)",
+        "m.py:15: builds its own Executive (Ex(...))",
+        "m.py:16: builds its own Executive (Executive(...))",
+        "m.py:19: class Motor is a task (Task)",
+        "m.py:22: class Logger is a task (Fn)",
+        "m.py:26: makes its own task (FunctionTask(...))",
+        "m.py:7: class PlantTask has a task's step(self, tick, t)",
     ]

@@ -15,6 +15,7 @@ import time
 import pytest
 from helpers.device_replay import replies_for
 
+from brahma.blocks.bench_motor import BenchMotorBlock
 from brahma.errors import ConfigError
 from brahma.hil.device_board import (
     COMMAND_TOPIC,
@@ -135,6 +136,27 @@ def test_lockstep_each_channel_is_its_own_motor_tick_for_tick():
         assert [r[i] for r in read] == [c for c, _ in expected]
     finals = [r[-1] for r in zip(*read, strict=True)]
     assert len(set(finals)) == len(channels)  # four different motions
+
+
+def test_the_node_steps_its_motors_as_one_block_once_per_frame():
+    channels, n = (0, 2), 20
+    with drive_node(channels, mode="lockstep") as (node, _, dac, quad):
+        motor = node.motor
+        assert isinstance(motor, BenchMotorBlock)
+        assert motor.models == tuple(a.model for a in node.axes)
+        calls = []
+        latch, advance = motor.latch_codes, motor.advance
+        motor.latch_codes = lambda states, codes: (calls.append(list(codes)),
+                                                   latch(states, codes))
+        motor.advance = lambda ctx, states: (calls.append(ctx.dt), advance(ctx, states))
+        for k in range(n):
+            dac.write_codes(codes_at(k, n, channels), list(channels))
+            quad.read_counts(list(channels))
+        assert node.counts["ticks"] == n
+    # per frame: its codes latched, then one period (the boards' release adds a 0 V frame)
+    expected = [x for k in range(n) for x in (codes_at(k, n, channels), PERIOD_S)]
+    assert calls[:2 * n] == expected
+    assert calls[2 * n:] in ([], [[2048, 2048], PERIOD_S])
 
 
 def test_a_channel_among_four_is_the_same_motor_as_a_node_of_that_channel_alone():

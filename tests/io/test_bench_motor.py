@@ -9,6 +9,7 @@ import pytest
 
 from brahma.errors import ConfigError
 from brahma.io.codes import IP_BIPOLAR_10V_12BIT, volts_to_code
+from brahma.io.encoder import angle_to_counts
 from brahma.io.errors import ValueRangeError
 from brahma.io.sim import bench_motor as dm
 from brahma.model.params import load_hand
@@ -171,6 +172,22 @@ def test_encoder_counts_are_the_floor_of_the_motor_angle_in_counts():
         assert dm.read_counts(m, s) == k
     s.theta_m = 2 * math.pi  # one motor turn
     assert dm.read_counts(m, s) == 2000
+
+
+def test_read_counts_quantizes_as_the_encoder_does_and_refuses_a_non_finite_angle():
+    m = device("bench-1")
+    s = dm.initial_state(m)
+    rng = np.random.default_rng(3)
+    edges = np.arange(-50, 50) * m.encoder.rad_per_count  # on, just under, just over each edge
+    angles = np.concatenate([edges, np.nextafter(edges, -np.inf), np.nextafter(edges, np.inf),
+                             rng.uniform(-1e4, 1e4, 2000)])
+    for a in angles.tolist():
+        s.theta_m = a
+        assert dm.read_counts(m, s) == int(angle_to_counts(m.encoder, a)), a
+    for bad in (math.nan, math.inf):
+        s.theta_m = bad
+        with pytest.raises(ValueRangeError, match="finite"):
+            dm.read_counts(m, s)
 
 
 def test_sensor_noise_is_reproducible_by_seed_and_differs_between_seeds():

@@ -13,8 +13,11 @@ real time, past the 100 ms max lag: its outputs go to 0 V at the first tick afte
 ("lag") and follow the commands again once it is back within 50 ms ("lag_end"); the run goes on.
 
 Device node killed (hybrid rig, degrade policy so that a late command does not end the run
-first): the target's counter read of the device channel finds no new sample for stale_after
-(50) reads and 50 ms, the run faults and ends with every output at 0 V."""
+first) while the run is running: the target's counter read of the device channel finds no new
+sample for stale_after (500 here) reads and 500 ms, the run faults and ends with every output at
+0 V, after the kill. (At the default 50 reads and 50 ms, gaps in the device stream on a loaded
+machine fault the run on their own, and the target then exits before the kill: measured here,
+load average 8 on 2 cores, the device node's loop woke up to 280 ms late.)"""
 
 import os
 import random
@@ -28,33 +31,66 @@ from reliability_rig import EXT_TOKEN
 
 from brahma.hil.launcher import Launcher, LaunchOptions, NodeProcess, plan_rig
 from brahma.hil.remote_controller import REMOTE_TAPS
-from brahma.hil.rig import load_rig
 from brahma.host.client import ExternalModeClient
 from brahma.logs import read_log
 from brahma.wire.faults import kill, paused
+from brahma.wire.schema import NodeState
 
 PERIODS, DIVISOR = 2, 4  # the bundled rigs' watchdog_periods, controller divisor
+STALE_AFTER = 500  # the device kill's stale_after: reads, and as many ms (module docstring)
 
 
 def held_values(stream, until, timeout_s=20.0):
-    """Wait until `until(value)` holds for the streamed safe_hold tap; its last tick."""
-    tick = first_value(stream, until, timeout_s)
-    assert tick is not None, f"the safe_hold tap did not get there within {timeout_s} s"
+    """Wait until `until(value)` holds for the streamed safe_hold tap; its last tick. A failure
+    says whether frames came at all, and the target's last status pushed with the stream (a
+    target that ended sends none)."""
+    seen = {"frames": 0, "last": None}
+    tick = first_value(stream, until, timeout_s, seen)
+    report = stream.latest_report
+    assert tick is not None, (
+        f"the safe_hold tap did not get there within {timeout_s} s: {seen['frames']} frame(s) "
+        f"came, the last value {seen['last']}; the target's last status: "
+        f"{None if report is None else (report.state.name, report.tick, report.text)}")
     return tick
 
 
-def first_value(stream, until, timeout_s):
+def first_value(stream, until, timeout_s, seen=None):
     """The last tick of the first streamed safe_hold block whose value satisfies `until`, or
-    None if none came within `timeout_s`."""
+    None if none came within `timeout_s`. `seen`: frames and last value counted into it."""
+    seen = {"frames": 0, "last": None} if seen is None else seen
     deadline = time.monotonic() + timeout_s
     while (left := deadline - time.monotonic()) > 0:
         frame = stream.get(left)
         if frame is None:
             return None
+        seen["frames"] += 1
         for b in frame.blocks:
-            if b.name == "safe_hold" and until(b.values[-1]):
-                return int(b.ticks[-1])
+            if b.name == "safe_hold":
+                seen["last"] = float(b.values[-1])
+                if until(b.values[-1]):
+                    return int(b.ticks[-1])
     return None
+
+
+def status_of(rig, client, timeout_s: float = 60.0):
+    """The target's External Mode status. A request unanswered within its timeout (a busy
+    moment of a loaded machine) is asked again; a target that has ended (so that nothing can
+    answer) fails the test at once with its own summary."""
+    target = rig.nodes[rig.plan.target.name]
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            report = client.status()
+        except TimeoutError:
+            report = None
+        if target.wait(0) is not None:  # ended: its summary is its last line
+            target.output()  # read to the end of its stdout
+            summary = target.last_message or {}
+            pytest.fail(f"the target ended before the kill ({summary.get('status')} at tick "
+                        f"{summary.get('ticks')}: {summary.get('fault')})")
+        if report is not None:
+            return report
+        assert time.monotonic() < deadline, "the running target answered no status request"
 
 
 @pytest.fixture
@@ -186,18 +222,21 @@ def test_a_stalled_target_holds_0_volts_until_it_is_back_in_real_time(classical,
 def test_a_killed_device_node_faults_the_run_to_0_volts(tmp_path, record):
     plan = plan_rig(load_rig("hybrid"), tmp_path,
                     LaunchOptions(token=EXT_TOKEN, duration_s=600, degrade=True, rt=False,
-                                  status_every_s=0, grace_s=1.0, max_lag_s=0.0))
+                                  status_every_s=0, grace_s=1.0, max_lag_s=0.0,
+                                  stale_after=STALE_AFTER))
     with Launcher(plan, connect=ExternalModeClient.connect) as rig:
         rig.start_run()
-        # 2 s of run before the kill, by the wall clock: in full-suite runs on this machine the
-        # hybrid target answered no External Mode status request for 60 s (not diagnosed yet;
-        # the closing note of session 4), and what is tested here is the stale stream
-        time.sleep(2.0)
+        client = rig.connect_client()
+        while (report := status_of(rig, client)).tick < 1000:
+            time.sleep(0.02)
+        assert report.state == NodeState.RUNNING, report  # with every node, up to here
+        kill_tick = report.tick
         device = next(p for p in plan.processes if p.role == "device")
         kill(rig.nodes[device.name].proc)
         outcome = rig.supervise(deadline_s=30)
     summary = outcome.target_summary
     assert outcome.exit_codes["target"] == 1 and summary["status"] == "fault"
+    assert summary["ticks"] > kill_tick, summary  # the fault came after the kill
     stale = re.search(r"stale counts on channel\(s\) \d+: no new sample for (\d+) reads",
                       summary["fault"])
     assert stale is not None, summary["fault"]

@@ -28,10 +28,10 @@ from typing import Any
 
 import numpy as np
 
-from brahma.hil.defaults import BASE_PERIOD_S
+from brahma.hil.defaults import BASE_PERIOD_S, OFFLINE_SYNC_TIMEOUT_S, TARGET_ID
 from brahma.hil.device_board import COMMAND_TOPIC, sensors_topic
 from brahma.hil.nodes.device import build_axes
-from brahma.hil.plan import ChannelPlan, DevicePlan
+from brahma.hil.plan import ChannelPlan, DevicePlan, TargetPlan
 from brahma.hil.rig_boards import RigBoardSet
 from brahma.hil.spawn import ChildProcess
 from brahma.io.encoder import EncoderModel
@@ -42,10 +42,9 @@ from brahma.rt.rtsetup import apply_thread, restore_thread
 from brahma.wire.link import Link, free_local_port
 from brahma.wire.schema import Command, CommandCode, SensorsIn
 
-START_TIMEOUT_S = 30.0
+START_TIMEOUT_S = 30.0  # for the node's first sample, and for its end after STOP
 IDLE_TIMEOUT_S = 30.0  # the node exits after this long without DAC frames or commands
-TARGET_NODE_ID = 1
-LINK_PRIORITY = 50  # SCHED_FIFO of the link's threads, the rig target's default
+LINK_PRIORITY = TargetPlan.link_priority  # SCHED_FIFO of the link's threads, as the rig's target
 NODE_MODULE = "brahma.hil.nodes.device"
 # the model does not depend on the node's endpoints; a plan needs one
 _NO_ENDPOINT = "tcp/127.0.0.1:0"
@@ -68,20 +67,20 @@ def link_threads_priority(priority: int | None) -> Iterator[None]:
 
 @dataclass(frozen=True)
 class DeviceSpec:
-    """The device node options the experiments use (`DevicePlan`'s, see `brahma device
-    --help`): one channel."""
+    """The device node options the experiments use (`DevicePlan`'s and `ChannelPlan`'s, with
+    their defaults, see `brahma device --help`): one channel."""
 
     mode: str  # "free" (own clock) | "lockstep" (one period per DAC frame)
     period_s: float
-    unit: str = "bench-1"
-    seed: int = 0
-    load: str = "finger"
-    finger: str = "IV"
-    joint: str = "theta5"
-    load_inertia: float = 1e-5
+    unit: str = DevicePlan.unit
+    seed: int = ChannelPlan.seed
+    load: str = DevicePlan.load
+    finger: str = ChannelPlan.finger
+    joint: str = ChannelPlan.joint
+    load_inertia: float = DevicePlan.load_inertia
     node_id: int = 21
-    channel: int = 0
-    watchdog_s: float = 0.1
+    channel: int = ChannelPlan.channel
+    watchdog_s: float = DevicePlan.watchdog_s
 
     def plan(self, connect: str, rig: str, idle_timeout_s: float = IDLE_TIMEOUT_S
              ) -> DevicePlan:
@@ -104,7 +103,7 @@ class DeviceSpec:
 class DeviceProcess:
     """A device node process and this side's link (module docstring)."""
 
-    def __init__(self, spec: DeviceSpec, sync_timeout_s: float = 1.0,
+    def __init__(self, spec: DeviceSpec, sync_timeout_s: float = OFFLINE_SYNC_TIMEOUT_S,
                  stale_after: int = 500, record: int = 0,
                  link_priority: int | None = None) -> None:
         """`record` > 0 keeps up to that many of the node's samples (`samples`). For the board
@@ -118,7 +117,7 @@ class DeviceProcess:
         self.rig = f"hil-{uuid.uuid4().hex[:8]}"  # a rig of its own: no crosstalk
         port = free_local_port()
         with link_threads_priority(link_priority):
-            self.link = Link.open(TARGET_NODE_ID, rig=self.rig,
+            self.link = Link.open(TARGET_ID, rig=self.rig,
                                   listen=[f"tcp/127.0.0.1:{port}"])
             self._record = (self.link.subscribe(sensors_topic(spec.channel), SensorsIn,
                                                 queue_size=record) if record > 0 else None)

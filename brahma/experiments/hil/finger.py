@@ -48,16 +48,17 @@ from brahma.hil.scenario import Scenario
 from brahma.hil.target import Target, TargetOptions, TargetResult
 from brahma.io.encoder import EncoderModel
 from brahma.model.params import HandModel
-from brahma.rates import BASE_RATE_HZ, CONTROLLER_DIVISOR
+from brahma.rates import BASE_PERIOD_S, BASE_RATE_HZ, CONTROLLER_DIVISOR
 from brahma.rt import LagSummary, OverrunPolicy, RtSettings, RunResult
 
 BASE_HZ = BASE_RATE_HZ
 DIVISOR = CONTROLLER_DIVISOR
-H = 1.0 / BASE_HZ
+H = BASE_PERIOD_S
 FINGER = "IV"
 PHYSICAL = "IV_theta5"
 JOINT_NAMES = tuple(f"{FINGER}_theta{k}" for k in range(3, 7))
 EXECUTIVE_MODES = ("synchronous", "multitask")
+MAX_LAG_S = 0.05  # the lag search between two runs of a finger joint: +-50 ms
 # the target's scenario for finger IV: the flexible coupling, the thesis's nominal design
 SCENARIO = Scenario(fingers=FINGER, coupling="flexible", armature="reduced",
                     base_rate_hz=BASE_HZ, controller_divisor=DIVISOR)

@@ -18,6 +18,7 @@ from brahma.experiments.hil.common import progress, slug, timing
 from brahma.experiments.hil.device import DeviceSpec
 from brahma.experiments.hil.finger import (
     BASE_HZ,
+    MAX_LAG_S,
     FingerRun,
     FingerSetup,
     H,
@@ -31,7 +32,6 @@ from brahma.experiments.output import ExperimentOutput
 from brahma.hil.phase_lag import cross_correlation_lag, rms
 from brahma.model.params import HandModel
 
-MAX_LAG_S = 0.05
 BASELINE = "classical, synchronous"
 SEPARATE = "hybrid, separate tasks"
 SYNCHRONOUS = "hybrid, synchronous"

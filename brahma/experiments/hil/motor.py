@@ -43,12 +43,12 @@ from brahma.experiments.hil.probe import DeviceProbe
 from brahma.io.encoder import EncoderModel
 from brahma.model.actuators import Drive
 from brahma.model.params import HandModel
-from brahma.rates import BASE_RATE_HZ
+from brahma.rates import BASE_PERIOD_S, BASE_RATE_HZ, CONTROLLER_DIVISOR
 from brahma.rt import ExecutiveConfig, LagSummary, OverrunPolicy, RtSettings, RunResult
 
 BASE_HZ = BASE_RATE_HZ
-H = 1.0 / BASE_HZ
-DIVISOR = 4  # controller every 4th tick: Ts = 4 ms (Appendix C)
+H = BASE_PERIOD_S
+DIVISOR = CONTROLLER_DIVISOR  # controller every 4th tick: Ts = 4 ms (Appendix C)
 TAPS = {"theta": ("motor", "motor_angle"),
         "omega": ("motor", "motor_rate"), "volts": ("motor", "voltage"),
         "torque": ("motor", "motor_torque"), "reference": ("reference", "y"),

@@ -31,6 +31,7 @@ from brahma.experiments.hil.common import progress, slug
 from brahma.experiments.hil.finger import (
     BASE_HZ,
     FINGER,
+    MAX_LAG_S,
     SCENARIO,
     H,
     RunSpec,
@@ -154,7 +155,7 @@ def compare(q: np.ndarray, base: np.ndarray) -> dict[str, Any]:
     lags, rms_d = {}, {}
     for j, name in enumerate(JOINTS):
         if np.ptp(q[:n, j]) > 0 and np.ptp(base[:n, j]) > 0:
-            lags[name] = cross_correlation_lag(base[:n, j], q[:n, j], H, max_lag_s=0.05).lag_ms
+            lags[name] = cross_correlation_lag(base[:n, j], q[:n, j], H, max_lag_s=MAX_LAG_S).lag_ms
         d = q[:n, j] - base[:n, j]
         rms_d[name] = float(np.sqrt(np.mean(d * d)))
     return out | {"lag_ms": lags, "rms_difference_rad": rms_d,

@@ -5,7 +5,8 @@ protocol (topics, sync frames, status codes) is described there.
 
 A node serves one channel (one motor) or several, like a multi-axis drive: one box, one clock,
 one link and one node id, with one motor model and state per channel (its own unit draw and
-noise, its own load). Each channel K keeps its own topics (device/K/sensors, heartbeat,
+noise, its own load). The motors are one `brahma.blocks.bench_motor.BenchMotorBlock`, stepped
+by the node's loop. Each channel K keeps its own topics (device/K/sensors, heartbeat,
 status) and messages, exactly those of a single-channel node, so the target cannot tell one
 4-axis node from four 1-axis nodes. Shared by every channel: the DAC frame (one subscription;
 channel K drives its motor from code K), the loop and its clock, the amplifier watchdog, and
@@ -57,6 +58,7 @@ from typing import Any, TextIO
 
 import zenoh
 
+from brahma.blocks.bench_motor import NO_CODE, BenchMotorBlock
 from brahma.errors import ConfigError
 from brahma.hil.device_board import (
     COMMAND_TOPIC,
@@ -68,7 +70,6 @@ from brahma.hil.device_board import (
     status_topic,
 )
 from brahma.hil.plan import DevicePlan, plan_main
-from brahma.io.counter import to_signed
 from brahma.io.dac import DacBoard
 from brahma.io.sim import bench_motor as dm
 from brahma.model.params import HandModel, load_hand
@@ -164,12 +165,12 @@ class DriveLinkConfig(LinkConfig):
 @dataclass(eq=False)
 class Axis:
     """One channel of a node: its code in the DAC frame and its topics, its motor model and
-    state, and its last sensor reading (counts, ADC code). Compared by identity."""
+    state (those of the node's motor block, motor `index`). Compared by identity."""
 
     channel: int
+    index: int
     model: dm.DeviceModel
     state: dm.DeviceState
-    reading: tuple[int, int] = (0, 0)
     bad_frame_reported: bool = False
     sensors_topic: str = field(init=False)
     status_topic: str = field(init=False)
@@ -205,9 +206,14 @@ class DeviceNode:
         n = len(config.channels)
         models = _per_channel(model, dm.DeviceModel, "model", n)
         states = _per_channel(state, dm.DeviceState, "state", n)
-        self.axes = tuple(Axis(k, m, s) for k, m, s in zip(config.channels, models, states,
-                                                            strict=True))
+        self.axes = tuple(Axis(k, i, m, s) for i, (k, m, s) in
+                          enumerate(zip(config.channels, models, states, strict=True)))
         self.config = config
+        # the motors: one block; the loops run its step's parts (latch a frame's codes as
+        # it comes, advance and read every period); its state: the channels' states
+        self.motor = BenchMotorBlock(models, tuple(f"channel_{k}" for k in config.channels))
+        self._states = states
+        self._ctx = self.motor.context(config.period_s)
         self._owns_link = link is None
         self.link = link or Link(DriveLinkConfig(config.node_id, config.rig, config.listen,
                                                  config.connect, simulated=True,
@@ -245,19 +251,19 @@ class DeviceNode:
         """Read every channel's sensors once per state time (sync replies repeat them: no extra
         noise). A channel whose state is not finite keeps its last reading and faults the
         node."""
-        for a in self.axes:
-            if not a.state.finite:
-                if self._fault is None:
-                    self._model_fault(a)
-                continue
-            count = int(to_signed(dm.read_counts(a.model, a.state)))
-            a.reading = (count, dm.read_current_code(a.model, a.state))
+        bad = self.motor.read(self._ctx, self._states)
+        if bad is not None and self._fault is None:
+            self._model_fault(self.axes[bad])
+
+    def _reading(self, a: Axis) -> tuple[int, int]:
+        """Channel a's last sensor reading: (signed count, ADC code)."""
+        counts, current, _ = self._ctx.y
+        return int(counts[a.index]), int(current[a.index])
 
     def _model_fault(self, bad: Axis) -> None:
         """Every amplifier off until RESET (a drive disables all its axes on a fault)."""
         self._fault = bad.channel
-        for a in self.axes:
-            dm.set_enabled(a.state, False)
+        self._disable_all()
         if len(self.axes) == 1:
             self._report_all(Severity.FAULT, DeviceCode.MODEL_FAULT,
                              "device model state is not finite; amplifier disabled until RESET")
@@ -269,9 +275,11 @@ class DeviceNode:
                          f"{self.link.node_id} disabled until RESET")
 
     def _publish_sensors(self, tick: int) -> None:
+        counts, current, _ = self._ctx.y
+        cs, adc = counts.tolist(), current.tolist()
         for a in self.axes:
-            c, adc = a.reading
-            self.link.publish(a.sensors_topic, SensorsIn((c,), (adc,)), tick=tick)
+            i = a.index
+            self.link.publish(a.sensors_topic, SensorsIn((cs[i],), (adc[i],)), tick=tick)
 
     def _report(self, axis: Axis, severity: Severity, code: DeviceCode, text: str) -> None:
         self.link.publish(axis.status_topic, Status(severity, self._node_state(axis), int(code),
@@ -295,13 +303,13 @@ class DeviceNode:
         self._beat += 1
 
     def _disable_all(self) -> None:
-        for a in self.axes:
-            dm.set_enabled(a.state, False)
+        self.motor.disable(self._states)
 
     def _latch(self, msg: Message) -> bool:
-        """Latch every channel's code from a DAC frame; False (amplifiers off) when no channel
-        latched: a frame without any of the channels, ESTOP or a model fault. A channel the
-        frame has no code for is disabled (a bad frame)."""
+        """Latch every channel's code from a DAC frame (the motor block's `latch_codes`);
+        False (amplifiers off) when no channel latched: a frame without any of the channels,
+        ESTOP or a model fault. A channel the frame has no code for is disabled (a bad
+        frame)."""
         codes = msg.body.codes
         present = [a for a in self.axes if a.channel < len(codes)]
         if len(present) < len(self.axes):
@@ -309,7 +317,7 @@ class DeviceNode:
         for a in self.axes:
             if a in present:
                 continue
-            dm.set_enabled(a.state, False)
+            self.motor.disable(self._states, (a.index,))
             if not a.bad_frame_reported:
                 a.bad_frame_reported = True
                 self._report(a, Severity.WARNING, DeviceCode.BAD_FRAME,
@@ -318,8 +326,9 @@ class DeviceNode:
                              "disabled")
         if self._estop or self._fault is not None or not present:
             return False
-        for a in present:
-            dm.set_dac_code(a.model, a.state, codes[a.channel])
+        n = len(codes)
+        self.motor.latch_codes(self._states, [codes[a.channel] if a.channel < n else NO_CODE
+                                              for a in self.axes])
         return True
 
     def _handle_commands(self) -> bool:
@@ -335,10 +344,7 @@ class DeviceNode:
                 self._report_all(Severity.FAULT, DeviceCode.ESTOP, "emergency stop: amplifier "
                                  "disabled until RESET")
             elif cmd == CommandCode.RESET:
-                for a in self.axes:
-                    fresh = dm.initial_state(a.model)
-                    fresh.rng = a.state.rng  # the noise stream continues
-                    a.state = fresh
+                self.motor.reset(self._states)  # the noise stream continues
                 self._estop = self._tripped = False
                 self._fault = None
                 self._sample()
@@ -351,8 +357,10 @@ class DeviceNode:
         return limit > 0 and now - self._last_activity > limit * 1e9
 
     def _advance(self, duration_s: float) -> None:
-        for a in self.axes:
-            dm.advance(a.model, a.state, duration_s)
+        """The motor block over `duration_s` with the codes latched (as its step after the
+        latch, which came with the frame), then its sensors read."""
+        self._ctx.dt = duration_s
+        self.motor.advance(self._ctx, self._states)
         self._sample()
 
     # --- the two loops
@@ -474,9 +482,9 @@ class DeviceNode:
 
     # --- report
     def _axis_summary(self, a: Axis) -> dict[str, Any]:
-        s = a.state
+        s, (counts, adc) = a.state, self._reading(a)
         return {"channel": a.channel, "unit": a.model.unit, "load": a.model.load.name,
-                "reading": {"counts": a.reading[0], "adc_code": a.reading[1]},
+                "reading": {"counts": counts, "adc_code": adc},
                 "state": {"time_s": s.time_s, "theta_m": s.theta_m, "omega_m": s.omega_m,
                           "enabled": s.enabled},
                 "model_fault": not s.finite}

@@ -38,10 +38,11 @@ import numpy as np
 
 from brahma.errors import ConfigError
 from brahma.io.codes import IP_BIPOLAR_10V_12BIT, BipolarConverter
-from brahma.io.encoder import EncoderModel, angle_to_counts
+from brahma.io.encoder import EncoderModel
 from brahma.io.errors import ValueRangeError
 from brahma.model.actuators import Drive
 from brahma.model.params import JOINTS, Actuator, HandModel, load_hand
+from brahma.model.sensors import floor_cells
 
 DEFAULT_SUBSTEP_S = 1e-4
 LOADS = ("finger", "inertia")
@@ -309,8 +310,9 @@ class DeviceState:
 
     @property
     def finite(self) -> bool:
-        return all(math.isfinite(v) for v in (self.current, self.theta_m, self.omega_m,
-                                              self.theta_c, self.omega_c))
+        isfinite = math.isfinite  # checked every tick: no generator
+        return (isfinite(self.current) and isfinite(self.theta_m) and isfinite(self.omega_m)
+                and isfinite(self.theta_c) and isfinite(self.omega_c))
 
 
 def initial_state(model: DeviceModel, seed: int | np.random.SeedSequence | None = None,
@@ -414,12 +416,16 @@ def advance(model: DeviceModel, state: DeviceState, duration_s: float) -> None:
 
 def read_counts(model: DeviceModel, state: DeviceState) -> int:
     """The encoder's absolute count of the motor angle (floor; `brahma.io.encoder`), with edge
-    jitter if configured. Unbounded: the counter board wraps it to 24 bits."""
+    jitter if configured. Unbounded: the counter board wraps it to 24 bits. One shaft in plain
+    floats (`floor_cells`), as `angle_to_counts` quantizes it without its array checks, ten
+    times slower: a device node reads every channel every period."""
     angle = state.theta_m
     jitter = model.sensing.encoder_jitter_counts
     if jitter > 0.0:
         angle += jitter * model.encoder.rad_per_count * float(state.rng.standard_normal())
-    return int(angle_to_counts(model.encoder, angle))
+    if not math.isfinite(angle):
+        raise ValueRangeError(f"encoder: angle must be finite, got {angle!r}")
+    return int(floor_cells(angle, model.encoder.rad_per_count))
 
 
 def read_current_code(model: DeviceModel, state: DeviceState) -> int:
