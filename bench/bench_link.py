@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from brahma.wire.auth import KEY_BYTES, LinkAuth
 from brahma.wire.link import Link, free_local_port
 from brahma.wire.schema import (
     Command,
@@ -170,6 +171,11 @@ def measure_link(args: argparse.Namespace) -> list[str]:
     return lines
 
 
+def _cost_us(f, n: int = 2000) -> float:
+    """Best of 5 mean times of `f`, us."""
+    return min(timeit.repeat(f, number=n, repeat=5)) / n * 1e6
+
+
 def codec_costs() -> list[str]:
     cases = [
         ("DacOut, 16 ch", DacOut(CODES)),
@@ -178,13 +184,16 @@ def codec_costs() -> list[str]:
         ("ParamWrite, 12x36 float64", ParamWrite("servo/K", np.ones((12, 36)))),
     ]
     lines = []
+    auth, key = LinkAuth(bytes(KEY_BYTES)), "brahma/bench/ctl/dac"
     for name, body in cases:
         m = Message(body, 1, 123, 456, time.monotonic_ns())
         data = encode(m)
-        n = 2000
-        enc = min(timeit.repeat(lambda m=m: encode(m), number=n, repeat=5)) / n
-        dec = min(timeit.repeat(lambda d=data: decode(d), number=n, repeat=5)) / n
-        lines.append(f"{name:<34} {len(data):>6} {enc * 1e6:>10.1f} {dec * 1e6:>10.1f}")
+        signed = auth.sign(key, data)
+        enc, dec = _cost_us(lambda m=m: encode(m)), _cost_us(lambda d=data: decode(d))
+        sign = _cost_us(lambda d=data: auth.sign(key, d))
+        check = _cost_us(lambda d=signed: auth.check(key, d))
+        lines.append(f"{name:<34} {len(data):>6} {enc:>10.1f} {dec:>10.1f} {sign:>8.1f} "
+                     f"{check:>8.1f}")
     return lines
 
 
@@ -200,7 +209,8 @@ def main() -> int:
           f"{'max':>8}")
     for line in measure_link(args):
         print(line)
-    print(f"\n{'message':<34} {'bytes':>6} {'encode us':>10} {'decode us':>10}")
+    print(f"\n{'message':<34} {'bytes':>6} {'encode us':>10} {'decode us':>10} "
+          f"{'sign us':>8} {'check us':>8}   (sign/check: HMAC-SHA256/128, brahma.wire.auth)")
     for line in codec_costs():
         print(line)
     return 0

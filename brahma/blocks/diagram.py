@@ -235,6 +235,13 @@ class DiagramBuilder:
             raise ConfigError(f"connect: input {dst} already has a source")
         self._edges[str(dst)] = src
 
+    def source_of(self, dst: PortRef) -> PortRef:
+        """The output connected to input `dst`."""
+        src = self._edges.get(str(dst))
+        if src is None:
+            raise ConfigError(f"diagram: input {dst} is not connected")
+        return src
+
     def fix_input(self, dst: PortRef, value: Any) -> None:
         """Hold an input at a constant instead of connecting it."""
         self._known(dst.block)

@@ -58,6 +58,7 @@ from brahma.hil.defaults import TARGET_ID, TOKEN_ENV
 from brahma.hil.plan import ChannelPlan, ControllerPlan, DevicePlan, LaunchOptions, Plan, TargetPlan
 from brahma.hil.rig import Rig, device_nodes, node_ids, target_name
 from brahma.hil.spawn import ChildProcess, LaunchError, describe_exit
+from brahma.wire.auth import write_key
 
 __all__ = ["ClientFactory", "LaunchError", "LaunchOptions", "Launcher", "NodeProcess", "Outcome",
            "ProcessSpec", "RigPlan", "describe_exit", "kill_process", "plan_rig",
@@ -70,6 +71,7 @@ NODE_MODULES = {"target": "brahma.hil.nodes.target",
 # runs one `brahma` command with only its module imported (a process, not an import: the
 # host layer is above this one)
 NODE_COMMAND = "brahma.host.node_command"
+LINK_KEY_FILE = "link.key"  # the run's link key in the run directory (0600)
 # (endpoint, token, *, rig, timeout_s) -> a client with close(): ExternalModeClient.connect
 ClientFactory = Callable[..., Any]
 # a progress call that failed this shortly (s) before the target ended is not reported: the
@@ -208,20 +210,21 @@ def plan_rig(rig: Rig, run_dir: Path, options: LaunchOptions) -> RigPlan:
     rig_arg = str(rig.path) if rig.path is not None else rig.name
     tname = target_name(rig)
     target_ep = endpoints[tname]
+    auth = {"link_key": run_dir / LINK_KEY_FILE, "link_senders": tuple(sorted(ids.values()))}
     target = TargetPlan(
         rig=rig_arg, listen=target_ep, token=o.token, duration_s=o.duration_s or None,
         log=run_dir / "target.mcap", trace=run_dir / "trace.json" if o.trace else None,
         degrade=o.degrade, realtime=o.realtime, rt=o.rt, sync_wait_s=o.sync_wait_s,
         max_lag_s=o.max_lag_s, device_mode=o.device_mode, stale_after=o.stale_after,
         status_every_s=o.status_every_s, ready_timeout_s=o.ready_timeout_s, params=o.params,
-        hand=o.hand, inject=o.inject, wait_start=True)
+        hand=o.hand, inject=o.inject, wait_start=True, **auth)
     procs = [_planned(tname, "target", TARGET_ID, target_ep, target, run_dir)]
     if rig.controller != tname:
         c = rig.controller
         procs.append(_planned(c, "controller", ids[c], endpoints[c], ControllerPlan(
             rig=rig_arg, listen=(endpoints[c],), connect=(target_ep,), node_id=ids[c],
             target_node=TARGET_ID, log=run_dir / "controller.mcap", hand=o.hand,
-            ready_timeout_s=o.ready_timeout_s, inject=o.inject, node_name=c, rt=o.rt),
+            ready_timeout_s=o.ready_timeout_s, inject=o.inject, node_name=c, rt=o.rt, **auth),
             run_dir))
     for node, served in device_nodes(rig).items():
         channels = tuple(  # one motor per channel; seed = its channel
@@ -231,7 +234,8 @@ def plan_rig(rig: Rig, run_dir: Path, options: LaunchOptions) -> RigPlan:
         procs.append(_planned(node, "device", ids[node], endpoints[node], DevicePlan(
             node_id=ids[node], rig=rig.name, listen=(endpoints[node],), connect=(target_ep,),
             channels=channels, mode=o.device_mode, period_s=1.0 / rig.base_hz,
-            idle_timeout_s=o.device_idle_timeout_s + o.ready_timeout_s, hand=o.hand, rt=o.rt),
+            idle_timeout_s=o.device_idle_timeout_s + o.ready_timeout_s, hand=o.hand, rt=o.rt,
+            **auth),
             run_dir))
     if not o.headless:
         for host in rig.nodes_of("host"):
@@ -300,6 +304,7 @@ class Launcher:
         """Start every node and wait for READY (LaunchError with the culprit otherwise)."""
         plan = self.plan
         plan.run_dir.mkdir(parents=True, exist_ok=True)
+        write_key(plan.run_dir / LINK_KEY_FILE)  # the run's link key, 0600 (docs/link.md)
         (plan.run_dir / "plan.json").write_text(json.dumps(self.describe(), indent=2))
         for spec in plan.processes:
             if spec.plan is not None:

@@ -76,6 +76,8 @@ class TargetPlan(Plan):
     hand: Path | None = None  # hand parameter file (default: the built-in BRAHMA hand)
     inject: str | None = None  # link faults on its publishers (`brahma.wire.faults` spec)
     wait_start: bool = False  # after READY, wait for a line "start" on stdin
+    link_key: Path | None = None  # the run's link key (0600 file; None: unauthenticated)
+    link_senders: tuple[int, ...] = ()  # node ids of the rig's plan (the only senders allowed)
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -114,6 +116,8 @@ class ControllerPlan(Plan):
     node_name: str = "controller"  # its rig node name, for inject's nodes=
     rt: bool = True  # mlockall, gc freeze, SCHED_FIFO for the link's threads (the servo's)
     fifo_priority: int = 70  # of the link's threads: under the target's loop (80)
+    link_key: Path | None = None  # the run's link key (0600 file; None: unauthenticated)
+    link_senders: tuple[int, ...] = ()  # node ids of the rig's plan (the only senders allowed)
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -165,6 +169,8 @@ class DevicePlan(Plan):
     hand: Path | None = None  # hand parameter file (`brahma device --params`)
     rt: bool = True  # SCHED_FIFO for the loop and the link's threads, mlockall, gc frozen
     fifo_priority: int = 75  # between the target's loop (80) and the controller node (70)
+    link_key: Path | None = None  # the run's link key (0600 file; None: unauthenticated)
+    link_senders: tuple[int, ...] = ()  # node ids of the rig's plan (the only senders allowed)
 
     def __post_init__(self) -> None:
         super().__post_init__()

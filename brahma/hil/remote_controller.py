@@ -33,7 +33,9 @@ Policies: "stop" (the default) holds 0 V from the trip until commands return, an
 run as a fault if none came for `halt_periods` N more periods (at a + (W + N) D: a dead
 controller, not a slow machine); "degrade" holds until commands return, never halting (for
 experiments, reported as such). No first command within `first_command_s`, or the target more
-than `max_lag_s` behind real time, halts at once under "stop".
+than `max_lag_s` behind real time, halts at once under "stop". So does the node's heartbeat
+lost: none for `heartbeat_lost_s` of wall time after the first (the node beats every 0.1 s);
+under "degrade" that is an event, reported, and the run goes on.
 """
 
 from __future__ import annotations
@@ -74,6 +76,7 @@ from brahma.wire.schema import (
     Command,
     CommandCode,
     DacOut,
+    Heartbeat,
     NodeState,
     ParamAck,
     ParamWrite,
@@ -90,6 +93,7 @@ ACKS_TOPIC = "ctl/ack"
 STATUS_TOPIC = "ctl/status"
 HEARTBEAT_TOPIC = "ctl/heartbeat"
 TARGET_STATUS_TOPIC = "target/status"  # the target's own reports (watchdog), for any host
+HEARTBEAT_LOST_S = 1.0  # no heartbeat from the node for this long: it is lost (10 beats)
 REMOTE_TAPS = ("command_tick", "safe_hold")
 REMOTE_TAP_UNITS = {"command_tick": "tick", "safe_hold": "flag"}
 REMOTE_TAP_DOC = {
@@ -133,7 +137,8 @@ class RemoteController(Block):
                  base_period_s: float, watchdog_periods: int, policy: str = "stop",
                  sync_wait_s: float = 0.0, first_command_s: float = FIRST_COMMAND_S,
                  lateness: TickLateness | None = None, max_lag_s: float = MAX_LAG_S,
-                 halt_periods: int = HALT_PERIODS, name: str = "controller") -> None:
+                 halt_periods: int = HALT_PERIODS, heartbeat_lost_s: float = HEARTBEAT_LOST_S,
+                 clock: Callable[[], int] = now_ns, name: str = "controller") -> None:
         super().__init__(name, divisor)
         declare_servo_ports(  # the servo's parameters (relayed to the node's) and ports
             self, joint_names, initial,
@@ -176,6 +181,15 @@ class RemoteController(Block):
                                         polled=sync_wait_s <= 0)
         self.acks = link.subscribe(ACKS_TOPIC, ParamAck, queue_size=1024)
         self.status = link.subscribe(STATUS_TOPIC, Status, queue_size=64)
+        self._beats = link.subscribe(HEARTBEAT_TOPIC, Heartbeat, queue_size=4, polled=True)
+        if not heartbeat_lost_s > 0:
+            raise ConfigError(f"heartbeat_lost_s: expected a positive time, got "
+                              f"{heartbeat_lost_s!r}")
+        self.heartbeat_lost_ns = round(heartbeat_lost_s * 1e9)
+        self._beat_seq: int | None = None
+        self._beat_ns = 0  # when the newest heartbeat was taken in (wall clock)
+        self._beat_lost = False
+        self._clock = clock  # wall clock of the heartbeat check (a test's own)
         self._remote_taps = [add_tap(n, (), REMOTE_TAP_UNITS[n], REMOTE_TAP_DOC[n])
                              for n in REMOTE_TAPS]
         # E-stop (`external.target_control`): True holds the outputs at 0 V from this step
@@ -209,6 +223,7 @@ class RemoteController(Block):
         lag = self.lag.check(self.lateness.lag_ns) if self.lateness.realtime else None
         if lag is not None:
             self._lag_event(lag, tick)
+        lost = tick % self.divisor == 0 and self._heartbeat_lost(tick)
         self.boards.enforce()
         held = 1.0 if self.boards.inhibited else 0.0
         t = tick * self.base_period_s
@@ -216,8 +231,34 @@ class RemoteController(Block):
         self._remote_taps[1].write(tick, t, held)
         if halt:
             raise WatchdogTripError(self._describe(event))
+        if lost and self.policy == "stop":
+            raise WatchdogTripError(self.events[-1]["text"])
         if lag == "lag" and self.policy == "stop":
             raise RealtimeLostError(self.events[-1]["text"])
+
+    def _heartbeat_lost(self, tick: int) -> bool:
+        """Whether the node's heartbeat was just found lost (module docstring): an event,
+        under "stop" 0 V and the run's end."""
+        beat, now = self._beats.latest(), self._clock()
+        if beat is not None and beat.value.seq != self._beat_seq:
+            self._beat_seq, self._beat_ns, self._beat_lost = beat.value.seq, now, False
+            return False
+        if self._beat_seq is None or self._beat_lost or now - self._beat_ns <= \
+                self.heartbeat_lost_ns:
+            return False
+        self._beat_lost = True
+        silent_s = (now - self._beat_ns) * 1e-9
+        if self.policy == "stop":
+            self.boards.inhibit("heartbeat")
+            self.boards.enforce()
+        action = ("outputs at 0 V; the run stops" if self.policy == "stop" else
+                  "reported; the commands still drive the outputs (degrade)")
+        self._record({"kind": "heartbeat_lost", "tick": tick, "policy": self.policy,
+                      "action": action,
+                      "text": f"watchdog: no heartbeat from the controller node (node "
+                              f"{self.controller_node}) for {silent_s:.2f} s (limit "
+                              f"{self.heartbeat_lost_ns * 1e-9:g} s) at tick {tick}: {action}"})
+        return True
 
     def _apply(self, msg: Any, tick: int) -> None:
         codes = msg.body.codes

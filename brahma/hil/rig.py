@@ -7,7 +7,9 @@ or physical (thesis Fig. 1.1, §0 configurations), the rates and the link endpoi
 
 from __future__ import annotations
 
+import math
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -66,6 +68,7 @@ class Rig:
     interfaces: dict[str, str] = field(default_factory=dict)  # joint -> its channel's interface
     halt_periods: int = HALT_PERIODS  # stop policy: more periods without a command, the run ends
     blocks: tuple[BlockEntry, ...] = ()  # blocks the rig adds to the target's diagram
+    safety: Mapping[str, float | int] = field(default_factory=dict)  # SafetyLimits options
 
     @property
     def joint_names(self) -> list[str]:
@@ -195,7 +198,7 @@ def _actuators(entries: Any, joints: list[str], nodes: dict[str, Node],
 def parse_rig(data: dict, path: Path | None = None) -> Rig:
     """Validate a parsed rig tree."""
     _keys(data, "rig file", {"schema_version", "name", "plant", "rates", "controller", "nodes"},
-          {"description", "actuators", "link", "blocks"})
+          {"description", "actuators", "link", "blocks", "safety"})
     if type(data["schema_version"]) is not int or data["schema_version"] != SCHEMA_VERSION:
         raise ConfigError(f"schema_version: expected {SCHEMA_VERSION}, "
                           f"got {data['schema_version']!r}")
@@ -248,7 +251,34 @@ def parse_rig(data: dict, path: Path | None = None) -> Rig:
                controller=ctrl["node"], actuators=actuators, nodes=nodes,
                watchdog_periods=watchdog, halt_periods=halt, loss_threshold=float(loss),
                path=path,
-               interfaces=interfaces, blocks=parse_blocks(data.get("blocks", [])))
+               interfaces=interfaces, blocks=parse_blocks(data.get("blocks", [])),
+               safety=_safety(data.get("safety", {})))
+
+
+# the rig file's [safety] keys (units in their names) -> SafetyLimits fields (SI)
+SAFETY_KEYS = {"margin_rad": "margin", "speed_max_rad_s": "speed_max",
+               "tracking_error_max_rad": "tracking_error_max",
+               "tracking_periods": "tracking_periods", "motor_angle_max_rad": "motor_angle_max",
+               "frozen_periods": "frozen_periods", "frozen_volts": "frozen_volts"}
+
+
+def _safety(table: Any) -> dict[str, float | int]:
+    """The safety monitor's limits of the rig file (`brahma.hil.safety`; the monitor itself is
+    always on): each key optional, the defaults are SafetyLimits'."""
+    _keys(table, "safety", set(), set(SAFETY_KEYS))
+    out: dict[str, float | int] = {}
+    for key, value in table.items():
+        where = f"safety.{key}"
+        if key.endswith("_periods"):
+            out[SAFETY_KEYS[key]] = _int(value, where)
+            continue
+        lo_ok = (lambda v: v >= 0) if key == "margin_rad" else (lambda v: v > 0)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
+                math.isfinite(value) and lo_ok(value)):
+            what = "a number >= 0" if key == "margin_rad" else "a positive number"
+            raise ConfigError(f"{where}: expected {what}, got {value!r}")
+        out[SAFETY_KEYS[key]] = float(value)
+    return out
 
 
 def bundled_rigs() -> list[str]:

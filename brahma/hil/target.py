@@ -49,6 +49,7 @@ from brahma.control.design import GainDesign, design_gain
 from brahma.errors import ConfigError
 from brahma.hil.logpump import LogPump
 from brahma.hil.rig_blocks import BlockEntry
+from brahma.hil.safety import SafetyBlock, SafetyLimits
 from brahma.hil.scenario import Scenario
 from brahma.hil.target_params import ParamSchedule, ParamsFile, default_values
 from brahma.logs import LogError, RunLogWriter
@@ -255,7 +256,8 @@ class Target:
                  out: TextIO | None = None, boards: BoardSet | None = None,
                  controller: Callable[[Target], Block] | None = None,
                  reference: Callable[[Target], Block] | None = None,
-                 task_wrapper: Callable[[Target, Task, int], Task] | None = None) -> None:
+                 task_wrapper: Callable[[Target, Task, int], Task] | None = None,
+                 safety: SafetyLimits | None = None) -> None:
         """`boards` replaces the simulated board set (same `BoardSet` interface, e.g. some
         channels on device nodes); `controller(target)` builds the block that stands in for
         the local servo (the same ports: counts and theta_ref in; dac_codes, measured_angle,
@@ -305,6 +307,7 @@ class Target:
             b.export_tap(plant.output(name), name)
         for i, entry in enumerate(sc.blocks):
             self._add_block(i, entry)
+        self.safety = None if safety is None else self._add_safety(safety, D)
         self.diagram = b.build(tap_capacity=opt.tap_capacity)
         self._tap_info = {**self.diagram.tap_info, **self._tap_info}
         self.controller_task = self.diagram.task("controller")
@@ -336,6 +339,19 @@ class Target:
         """The run log's writer while `run` is running (None before, or without a log): for
         event records on its /timing channel from other threads."""
         return None if self._pump is None else self._pump.writer
+
+    def _add_safety(self, limits: SafetyLimits, divisor: int) -> SafetyBlock:
+        """The safety monitor after the controller (`brahma.hil.safety`): its measured angles,
+        commands and reference."""
+        b, ctrl = self.builder, self.controller
+        if limits.joint_names != tuple(self.joint_names):
+            raise ConfigError(f"safety limits for joints {limits.joint_names}, the target has "
+                              f"{self.joint_names}")
+        mon = b.add(SafetyBlock(limits, divisor), "controller")
+        b.connect(ctrl.output("measured_angle"), mon.input("theta"))
+        b.connect(ctrl.output("command"), mon.input("u"))
+        b.connect(b.source_of(ctrl.input("theta_ref")), mon.input("theta_ref"))
+        return mon
 
     def _add_block(self, i: int, entry: BlockEntry) -> None:
         """A rig's extra block: in the task of the block it reads, every output tapped."""

@@ -282,6 +282,10 @@ class RunLogWriter:
         text = _json_text(dict(stats), "timing statistics")
         self._queue.put((_JSON, self._timing_channel, time.time_ns(), text.encode()))
 
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
     def close(self) -> None:
         """Drain the queue, write the summary and footer, close the file. Idempotent."""
         if self._closed:

@@ -13,6 +13,11 @@ bytes on the key `brahma/<rig>/<topic>`.
     link.snapshot()                              # counters and latencies, JSON-ready
     link.close()
 
+With `LinkConfig.auth` (a run's `brahma.wire.auth.LinkAuth`) every message on a protected topic
+is signed, and an Inbox refuses, counts and reports (`Link.refusals`) a message without a valid
+tag, from a sender not in the rig's plan, or replayed (a sequence number not above the sender's
+newest on that topic): a refused message reaches no reader.
+
 Subscriber callbacks run in Zenoh's threads. There an Inbox only decodes, counts, appends to a
 bounded deque and swaps the latest-value reference (no waiting on the real-time side), and
 counts every error instead of raising it into Zenoh.
@@ -36,11 +41,13 @@ import zenoh
 
 from brahma.errors import BrahmaError, ConfigError
 from brahma.rt.ports import Mailbox, Sample
+from brahma.wire.auth import AuthRefusedError, LinkAuth, Refusals
 from brahma.wire.schema import (
     BROADCAST,
     DEFAULT_MAX_BYTES,
     FLAG_SIMULATED,
     HEADER_BYTES,
+    MAGIC,
     SCHEMA_VERSION,
     Body,
     Kind,
@@ -100,6 +107,7 @@ class LinkConfig:
     max_message_bytes: int = DEFAULT_MAX_BYTES
     queue_size: int = 256  # default depth of an Inbox's queue
     simulated: bool = False
+    auth: LinkAuth | None = None  # sign and check every protected topic (module docstring)
 
     def __post_init__(self) -> None:
         if not isinstance(self.node_id, int) or not 0 <= self.node_id < BROADCAST:
@@ -156,8 +164,10 @@ class Inbox:
     """
 
     def __init__(self, topic: str, kind: type[Body] | None, queue_size: int, max_bytes: int,
-                 callback: Callable[[Message], None] | None, clock: Clock) -> None:
+                 callback: Callable[[Message], None] | None, clock: Clock,
+                 auth: tuple[LinkAuth, str, Refusals] | None = None) -> None:
         self.topic = topic
+        self._auth = auth  # (the run's auth, the Zenoh key, where refusals are reported)
         self.kind = kind
         self._queue: deque[Message] = deque(maxlen=queue_size)
         self._mailbox: Mailbox[Message] = Mailbox(topic)
@@ -181,10 +191,21 @@ class Inbox:
             self._count_error("internal", f"{type(e).__name__}: {e}")
 
     def _receive(self, data: bytes, recv_ns: int) -> None:
+        auth = self._auth
+        if auth is not None:
+            try:
+                data = auth[0].check(auth[1], data)
+            except AuthRefusedError as e:
+                self._refuse(e.reason, _claimed_id(data), str(e))
+                return
         try:
             msg = decode(data, self._max_bytes)
         except MessageError as e:
             self._count_error(e.reason.value, str(e))
+            return
+        if auth is not None and not auth[0].allows(msg.node_id):
+            self._refuse("unknown_sender", msg.node_id,
+                         f"node {msg.node_id} is not in the rig's plan")
             return
         if self.kind is not None and not isinstance(msg.body, self.kind):
             self._bump("wrong_kind")
@@ -195,6 +216,9 @@ class Inbox:
                 stats = self._streams.setdefault(msg.node_id, LinkStats())
         arrival = stats.record(msg.seq, msg.stamp_ns, recv_ns)
         if not arrival.deliver:
+            if auth is not None:
+                self._refuse("replay", msg.node_id, f"seq {msg.seq} from node {msg.node_id} "
+                             f"is not above its newest ({stats.last_seq})")
             return
         if arrival.newest:
             self._mailbox.write(msg, msg.tick)
@@ -211,6 +235,11 @@ class Inbox:
     def _bump(self, name: str) -> None:
         with self._lock:
             self._counts[name] += 1
+
+    def _refuse(self, reason: str, claimed: int | None, text: str) -> None:
+        self._count_error(reason, text)
+        assert self._auth is not None
+        self._auth[2].add(reason, claimed, self.topic, text)
 
     def _count_error(self, reason: str, text: str) -> None:
         with self._lock:
@@ -287,11 +316,20 @@ class Inbox:
         return out
 
 
+def _claimed_id(data: bytes) -> int | None:
+    """The sender id a frame's header claims (unchecked), or None if it has no header."""
+    if len(data) < HEADER_BYTES or not data.startswith(MAGIC):
+        return None
+    return int.from_bytes(data[8:10], "little")
+
+
 @dataclass
 class _Outlet:
     """One published topic: its Zenoh publisher, next sequence number and counters."""
 
     publisher: Any
+    key_expr: str = ""
+    signed: bool = False  # the link's auth signs this topic
     seq: int = 0
     messages: int = 0
     raw: int = 0
@@ -324,6 +362,7 @@ class Link:
         self._finalizer = weakref.finalize(self, _shutdown, self._session, self._entities)
         threading._register_atexit(self._finalizer)
         self._rtt: dict[int, LatencyRecorder] = {}
+        self.refusals = Refusals()  # messages refused by the link's auth (any inbox)
         me = config.node_id
         self._subscribe(f"{_INTERNAL}/ping/{me}", Ping, 4, self._answer_ping)
         self._pongs = self._subscribe(f"{_INTERNAL}/pong/{me}", Pong, 64, self._record_pong)
@@ -356,7 +395,10 @@ class Link:
                 self._check_open()
                 out = self._outlets.get(topic)
                 if out is None:
-                    out = self._outlets[topic] = _Outlet(self._declare_publisher(topic, qos))
+                    auth = self.config.auth
+                    out = self._outlets[topic] = _Outlet(
+                        self._declare_publisher(topic, qos), self.config.key(topic),
+                        auth is not None and auth.protects(topic))
                     self._entities.append(out.publisher)
         return out
 
@@ -384,7 +426,7 @@ class Link:
         with out.lock:
             msg = Message(body, self.node_id, out.seq, tick, self._clock(), self._flags)
             data = encode(msg, self.config.max_message_bytes)
-            self._put(out, data)
+            self._put(out, data if not out.signed else self.config.auth.sign(out.key_expr, data))
             out.seq += 1
             out.messages += 1
         return msg
@@ -394,7 +436,8 @@ class Link:
         A topic first used here waits for room in the send queue rather than dropping."""
         out = self._outlet(topic, _RAW_QOS)
         with out.lock:
-            self._put(out, bytes(data))
+            data = bytes(data)
+            self._put(out, data if not out.signed else self.config.auth.sign(out.key_expr, data))
             out.raw += 1
 
     def _put(self, out: _Outlet, data: bytes) -> None:
@@ -421,8 +464,10 @@ class Link:
 
     def _subscribe(self, topic: str, kind: type[Body] | None, queue_size: int,
                    callback: Callable[[Message], None] | None, polled: bool = False) -> Inbox:
+        auth = self.config.auth
         inbox = Inbox(topic, kind, queue_size, self.config.max_message_bytes, callback,
-                      self._clock)
+                      self._clock, None if auth is None or not auth.protects(topic)
+                      else (auth, self.config.key(topic), self.refusals))
         with self._lock:
             self._check_open()
             handler = zenoh.handlers.RingChannel(queue_size) if polled else inbox._on_sample
@@ -516,6 +561,8 @@ class Link:
                          "next_seq": o.seq} for t, o in sorted(outlets.items())},
             "received": received,
             "rtt": {str(n): r.summary() for n, r in sorted(rtt.items())},
+            "authenticated": self.config.auth is not None,
+            "refused": self.refusals.snapshot(),
         }
 
     def close(self) -> None:

@@ -365,10 +365,17 @@ class _Polled(Protocol):
     def poll(self) -> Any: ...
 
 
-def commands_for(inbox: _Polled, node_id: int) -> Iterator[CommandCode]:
+def commands_for(inbox: _Polled, node_id: int, sender: int | None = None,
+                 counts: dict[str, int] | None = None,
+                 foreign: str = "foreign_commands") -> Iterator[CommandCode]:
     """The commands waiting in `inbox` (an Inbox of Command) that address `node_id` or every
-    node, oldest first; the others are consumed and skipped."""
+    node, oldest first; the others are consumed and skipped. With `sender`, only its commands
+    count (the others are skipped and counted in `counts[foreign]`)."""
     while (m := inbox.poll()) is not None:
+        if sender is not None and m.node_id != sender:
+            if counts is not None:
+                counts[foreign] = counts.get(foreign, 0) + 1
+            continue
         if m.body.target_node in (node_id, BROADCAST):
             yield m.body.command
 

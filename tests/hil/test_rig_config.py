@@ -69,3 +69,22 @@ def test_other_errors(hybrid):
 def test_missing_rig(tmp_path):
     with pytest.raises(ConfigError, match="not a bundled rig"):
         load_rig(tmp_path / "nope.toml")
+
+
+def test_the_safety_table_sets_the_monitors_limits(hybrid):
+    assert load_rig("classical").safety == {"speed_max": 20.0}  # the rest: the defaults
+    assert load_rig("hybrid").safety == {}  # no speed check for a device's bursty counts
+    data = copy.deepcopy(hybrid)
+    data["safety"] = {"margin_rad": 0, "speed_max_rad_s": 15, "tracking_periods": 10,
+                      "frozen_volts": 1.5}
+    assert parse_rig(data).safety == {"margin": 0.0, "speed_max": 15.0,
+                                      "tracking_periods": 10, "frozen_volts": 1.5}
+    for table, words in [({"enabled": False}, r"unknown key\(s\) \['enabled'\]"),
+                         ({"speed_max_rad_s": 0}, "safety.speed_max_rad_s: expected a positive"),
+                         ({"margin_rad": -0.1}, "safety.margin_rad: expected a number >= 0"),
+                         ({"frozen_volts": True}, "safety.frozen_volts"),
+                         ({"tracking_periods": 2.5}, "safety.tracking_periods: expected an "
+                                                     "integer")]:
+        data["safety"] = table
+        with pytest.raises(ConfigError, match=words):
+            parse_rig(data)

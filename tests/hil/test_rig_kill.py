@@ -11,6 +11,7 @@ import signal
 import time
 
 import numpy as np
+from helpers.rigs import rig_with_wide_safety
 
 from brahma.hil.launcher import Launcher, LaunchOptions, kill_process, plan_rig
 from brahma.hil.rig import load_rig
@@ -23,7 +24,9 @@ ZERO = 2048
 def launch(rig: str, run_dir, duration_s: float, **options) -> Launcher:
     opts = LaunchOptions(token="kill-test", duration_s=duration_s, headless=True, rt=False,
                          grace_s=1.5, ready_timeout_s=60.0, **options)
-    launcher = Launcher(plan_rig(load_rig(rig), run_dir, opts), out=io.StringIO(),
+    # the monitor's limits wide open: this file tests the watchdog and the stale stream
+    launcher = Launcher(plan_rig(rig_with_wide_safety(rig, run_dir), run_dir, opts),
+                        out=io.StringIO(),
                         connect=ExternalModeClient.connect)
     launcher.start()
     launcher.connect_client(timeout_s=30.0)  # before the run: the target waits at its gate
@@ -60,9 +63,14 @@ def test_kill_controller_node_target_watchdog_holds_0v(tmp_path):
     assert outcome.exit_codes["controller"] == -signal.SIGKILL
     assert outcome.exit_codes["target"] == 0  # --degrade: the run goes on at 0 V
     log = read_log(tmp_path / "target.mcap")
-    trips = [e for e in log.timing if e.get("kind") == "event" and e.get("source") == "watchdog"]
+    events = [e for e in log.timing if e.get("kind") == "event" and e.get("source") == "watchdog"]
+    trips = [e for e in events if e["event"] != "heartbeat_lost"]
     last = trips[-1]
     assert last["event"] == "trip", trips[-3:]  # and no resume after it
+    # the dead node's heartbeat was found lost too: reported (degrade), after the trip
+    lost = [e for e in events if e["event"] == "heartbeat_lost"]
+    assert len(lost) <= 1 and all(e["tick"] > last["tick"] for e in lost)
+    assert all("reported; the commands still drive" in e["text"] for e in lost)
     W, D = rig.watchdog_periods, rig.controller_divisor
     gap = last["tick"] - last["applied_tick"]
     assert W * D <= gap <= W * D + last["late_ticks"]

@@ -133,7 +133,10 @@ def test_device_wiring(tmp_path):
     # `brahma device` builds the same plan from the options that say it
     args = ["device", "--node-id", "16", "--listen", dev.endpoint, "--connect",
             plan.target.endpoint, "--rig", proto.name, "--finger", "IV",
-            "--idle-timeout-s", f"{d.idle_timeout_s!r}"]
+            "--idle-timeout-s", f"{d.idle_timeout_s!r}", "--link-key", str(d.link_key)]
+    assert d.link_key == tmp_path / "link.key" and d.link_senders == (1, 2, 16)
+    for sender in d.link_senders:
+        args += ["--link-sender", str(sender)]
     for c in d.channels:
         args += ["--channel", str(c.channel), "--joint", c.joint, "--seed", str(c.seed),
                  "--substep-s", repr(c.substep_s)]

@@ -30,6 +30,7 @@ from brahma.hil.watchdog import (
 )
 from brahma.io.encoder import EncoderModel
 from brahma.rt import ParamServer, TapSet
+from brahma.rt.ports import Sample
 from brahma.wire.schema import CommandCode, DacOut, ParamWrite, SensorsIn
 
 M, D, W = 4, 4, 2
@@ -144,9 +145,14 @@ class Msg:
 class FakeInbox:
     def __init__(self) -> None:
         self.q: deque = deque()
+        self.newest: Msg | None = None  # what `latest` shows (a polled inbox's newest)
 
     def poll(self):
         return self.q.popleft() if self.q else None
+
+    def latest(self):
+        return None if self.newest is None else Sample(self.newest, self.newest.tick,
+                                                       self.newest.seq)
 
     def wait(self, timeout_s):
         return self.poll()
@@ -175,7 +181,11 @@ class FakeLink:
         return Msg(body, tick, len(self.sent), 0)
 
 
-def make(policy="stop", first_command_s=1.0, lateness=None, max_lag_s=0.1):
+def make(policy="stop", first_command_s=1.0, lateness=None, max_lag_s=0.1, clock=None):
+    """A remote controller on a fake link; its ticks are the test's, not the wall clock's (the
+    default lateness is not real time: a pause of this process on a loaded machine must not
+    make a tick "late")."""
+    lateness = lateness or TickLateness(1e-3, realtime=False)
     link = FakeLink()
     encoder = EncoderModel(500, 4, 19.0)
     boards = RigBoardSet(M, encoder)
@@ -193,7 +203,7 @@ def make(policy="stop", first_command_s=1.0, lateness=None, max_lag_s=0.1):
                           initial=initial, controller_node=2,
                           divisor=D, base_period_s=1e-3, watchdog_periods=W, policy=policy,
                           first_command_s=first_command_s, lateness=lateness,
-                          max_lag_s=max_lag_s)
+                          max_lag_s=max_lag_s, **({} if clock is None else {"clock": clock}))
     rc.harness = BlockHarness(rc, params, 1e-3)  # the target's controller task, by hand
     return rc, link, boards, taps, params
 
@@ -411,3 +421,42 @@ def test_no_guard_when_not_in_real_time():
     for t in range(0, 20):
         tick(rc, link, t, answer=True)
     assert np.all(boards.dac_codes() == 3000) and rc.events == []
+
+
+@pytest.mark.parametrize("policy", ["stop", "degrade"])
+def test_a_lost_heartbeat_halts_under_stop_and_is_reported_under_degrade(policy):
+    """Commands keep coming (a slow machine would look so), but the node's heartbeat stops:
+    under "stop" the run ends at 0 V once none came for heartbeat_lost_s (the test's clock)."""
+    now = [0]
+    rc, link, boards, _, _ = make(policy, clock=lambda: now[0])
+    beats = link.inboxes["ctl/heartbeat"]
+    lost_at = None
+    for t in range(0, 2000):
+        now[0] = t * 1_000_000  # 1 ms per tick
+        if t < 500 and t % 100 == 0:  # a beat every 0.1 s, then none
+            beats.newest = Msg(None, t, seq=t // 100)
+        try:
+            tick(rc, link, t, answer=True)
+        except WatchdogTripError as e:
+            lost_at = t
+            assert "no heartbeat from the controller node (node 2) for 1.00 s" in str(e)
+            break
+    events = [e for e in rc.events if e["event"] == "heartbeat_lost"]
+    assert len(events) == 1
+    # the last beat at tick 400 (0.4 s); lost at the first controller tick more than 1 s on
+    assert events[0]["tick"] == 1404
+    if policy == "stop":
+        assert lost_at == 1404 and np.all(boards.dac_codes() == ZERO_CODE)
+        assert "outputs at 0 V; the run stops" in events[0]["text"]
+    else:
+        assert lost_at is None and np.all(boards.dac_codes() == 3000)  # commands drive
+        assert "reported" in events[0]["text"]
+
+
+def test_no_heartbeat_yet_is_not_a_lost_one():
+    now = [0]
+    rc, link, _, _, _ = make("stop", clock=lambda: now[0])
+    for t in range(0, 3000):
+        now[0] = t * 1_000_000
+        tick(rc, link, t, answer=True)
+    assert not [e for e in rc.events if e["event"] == "heartbeat_lost"]

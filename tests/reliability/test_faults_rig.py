@@ -27,6 +27,7 @@ import time
 
 import numpy as np
 import pytest
+from helpers.rigs import rig_with_wide_safety
 from reliability_rig import EXT_TOKEN
 
 from brahma.hil.launcher import Launcher, LaunchOptions, NodeProcess, plan_rig
@@ -98,7 +99,7 @@ def classical(tmp_path, request):
     # max_lag_s: the lag guard's limit; a test of something else turns it off (0), so that a
     # target behind real time on a loaded machine (CI's was) does not hold 0 V throughout
     max_lag_s = getattr(request, "param", 0.1)
-    plan = plan_rig(load_rig("classical"), tmp_path,
+    plan = plan_rig(rig_with_wide_safety("classical", tmp_path), tmp_path,
                     LaunchOptions(token=EXT_TOKEN, duration_s=600, degrade=True, rt=False,
                                   status_every_s=0, max_lag_s=max_lag_s))
     spawned = []
@@ -220,7 +221,7 @@ def test_a_stalled_target_holds_0_volts_until_it_is_back_in_real_time(classical,
 
 
 def test_a_killed_device_node_faults_the_run_to_0_volts(tmp_path, record):
-    plan = plan_rig(load_rig("hybrid"), tmp_path,
+    plan = plan_rig(rig_with_wide_safety("hybrid", tmp_path), tmp_path,
                     LaunchOptions(token=EXT_TOKEN, duration_s=600, degrade=True, rt=False,
                                   status_every_s=0, grace_s=1.0, max_lag_s=0.0,
                                   stale_after=STALE_AFTER))

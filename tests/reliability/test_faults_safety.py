@@ -56,13 +56,13 @@ def test_inside_the_limits_nothing_trips():
 
 
 @pytest.mark.parametrize("theta, kind, joint, words", [
-    ([1.06, 0.0], "joint_limit", "a", "joint a at 1.06 rad is past its limit [-1, 1]"),
-    ([0.0, -0.051], "joint_limit", "b", "joint b at -0.051 rad is past its limit [0, 2]"),
+    ([1.11, 0.0], "joint_limit", "a", "joint a at 1.11 rad is past its limit [-1, 1]"),
+    ([0.0, -0.101], "joint_limit", "b", "joint b at -0.101 rad is past its limit [0, 2]"),
     ([np.nan, 0.0], "joint_limit", "a", "not finite"),
 ])
 def test_a_joint_past_its_limit_trips_and_is_named(theta, kind, joint, words):
     lim = limits()
-    trip = check(lim, create_state(lim), np.array(theta), np.zeros(2))
+    trip = check(lim, create_state(lim), np.array(theta), np.ones(2))
     assert isinstance(trip, SafetyTrip) and (trip.check, trip.joint) == (kind, joint)
     assert words in trip.message
 
@@ -70,8 +70,8 @@ def test_a_joint_past_its_limit_trips_and_is_named(theta, kind, joint, words):
 def test_a_motor_past_500_rad_trips_even_inside_wide_joint_limits():
     lim = limits(margin=100.0)
     s = create_state(lim)
-    assert check(lim, s, np.array([500 / 19 - 1e-6, 0.0]), np.zeros(2)) is None
-    trip = check(lim, s, np.array([500 / 19 + 1e-6, 0.0]), np.zeros(2))
+    assert check(lim, s, np.array([500 / 19 - 1e-6, 0.0]), np.ones(2)) is None
+    trip = check(lim, s, np.array([500 / 19 + 1e-6, 0.0]), np.ones(2))
     assert trip.check == "motor_angle" and trip.joint == "a" and trip.limit == 500.0
     assert "beyond 500 rad (Appendix C safety limit)" in trip.message
 
@@ -91,11 +91,53 @@ def test_a_frozen_encoder_trips_only_while_driven_and_moving_resets_it():
     assert "unchanged for 5 periods while driven at -3 V" in trips[4].message
 
 
+def test_a_joint_faster_than_the_speed_limit_trips():
+    lim = limits(speed_max=20.0, period_s=0.004)
+    s = create_state(lim)
+    u = np.ones(2)
+    assert check(lim, s, np.array([0.0, 0.5]), u) is None  # the first: no rate yet
+    assert check(lim, s, np.array([0.0, 0.5 + 0.079]), u) is None  # 19.75 rad/s
+    trip = check(lim, s, np.array([0.0, 0.579 + 0.081]), u)  # 20.25 rad/s
+    assert (trip.check, trip.joint, trip.limit) == ("speed", "b", 20.0)
+    assert trip.value == pytest.approx(20.25)
+    assert "joint b moving at 20.25 rad/s, beyond 20 rad/s" in trip.message
+
+
+def test_a_loop_that_does_not_follow_its_reference_trips_after_its_periods():
+    lim = limits(tracking_error_max=0.3, tracking_periods=3, speed_max=1e6)
+    s = create_state(lim)
+    theta, ref = np.array([0.0, 0.5]), np.array([0.0, 0.9])  # 0.4 rad off on b
+    u = np.array([0.0, 10.0])  # driven
+    assert check(lim, s, theta, u, ref) is None
+    assert check(lim, s, theta, u, ref) is None
+    assert check(lim, s, theta, u, np.array([0.0, 0.7])) is None  # back within
+    assert check(lim, s, theta, u, ref) is None
+    assert check(lim, s, theta, np.zeros(2), ref) is None  # held at 0 V: not counted
+    for _ in range(5):
+        assert check(lim, s, theta, np.zeros(2), ref) is None
+    assert [check(lim, s, theta, u, ref) is None for _ in range(3)] == [True, True, False]
+    assert s.trip.check == "tracking_error" and s.trip.joint == "b"
+    assert "tracking error 0.4 rad above 0.3 rad for 3 periods" in s.trip.message
+    assert check(lim, create_state(lim), theta, np.zeros(2)) is None  # no reference: skipped
+
+
+def test_nothing_is_checked_while_every_output_is_at_0_volts():
+    lim = limits(speed_max=1.0)
+    s = create_state(lim)
+    far = np.array([5.0, -5.0])  # past both limits: at 0 V, gravity's or the plant's doing
+    assert check(lim, s, far, np.zeros(2)) is None and check(lim, s, -far, np.zeros(2)) is None
+    assert check(lim, s, far, np.array([0.0, 0.1])).check == "joint_limit"  # driven again
+
+
 def test_limits_are_checked_and_come_from_the_hand_file():
     with pytest.raises(ConfigError, match=r"lower 1\.0 > upper 0\.0"):
         SafetyLimits(("a",), np.array([1.0]), np.array([0.0]), 19.0)
     with pytest.raises(ConfigError, match="must be 2 numbers"):
         SafetyLimits(("a", "b"), np.zeros(3), np.ones(3), 19.0)
+    with pytest.raises(ConfigError, match="speed_max must be > 0"):
+        limits(speed_max=0.0)
+    with pytest.raises(ConfigError, match="tracking_periods must be an int >= 1"):
+        limits(tracking_periods=True)
     with pytest.raises(ConfigError, match="frozen_periods"):
         limits(frozen_periods=0)
     with pytest.raises(ConfigError, match="no joint"):
@@ -140,20 +182,20 @@ def first_tick_beyond(target, joint, limit):
 
 def test_a_step_past_the_thumb_abduction_range_stops_the_run(record):
     # V_theta3 (range +-0.7 rad in the hand file) commanded to 0.85 rad: the monitor stops the
-    # run as the joint crosses 0.75 rad (range + margin)
+    # run as the joint crosses 0.8 rad (range + the default margin, 0.1 rad)
     names = Target(Scenario(), AFAP).joint_names
     amp = step_amplitudes(names)
     amp[names.index("V_theta3")] = 0.85
     target = target_with_monitor(Scenario(amplitude=tuple(amp)))
     result = target.run(duration_s=2.0)
     trip = assert_safe_state(target, result, "joint_limit", "V_theta3")
-    assert 0.75 < trip.value < 0.85
+    assert 0.8 < trip.value < 0.85
     assert 0.5 < result.run.fault.tick * 1e-3 < 0.8  # after the step at 0.5 s
-    crossed = first_tick_beyond(target, "V_theta3", 0.75)
+    crossed = first_tick_beyond(target, "V_theta3", 0.8)
     assert crossed == result.run.fault.tick  # the same controller step
     record("fault", "joint past its range of motion (a 0.85 rad step of V_theta3 vs +-0.7 rad)",
            expected="safety monitor: safe stop, 0 V",
-           detection="0 ticks: the controller step that measured it past 0.75 rad",
+           detection="0 ticks: the controller step that measured it past 0.8 rad",
            data_lost="none (log ends with the 0 V sample)", state="FAULT, every DAC at 0 V")
 
 
@@ -169,7 +211,9 @@ def test_inside_the_limits_the_monitor_checks_every_period_and_never_trips():
 
 
 def test_a_runaway_motor_is_stopped_at_500_rad(record):
-    target = target_with_monitor(Scenario(fingers="III"), margin=1e6)  # joint limits off
+    # joint limits, the speed and the tracking checks off: the Appendix C limit is the last
+    target = target_with_monitor(Scenario(fingers="III"), margin=1e6, speed_max=1e6,
+                                 tracking_error_max=1e6)
     target.params.request("K", -np.asarray(target.params.get("K")))  # positive feedback
     result = target.run(duration_s=5.0)
     trip = assert_safe_state(target, result, "motor_angle")
@@ -279,8 +323,9 @@ def test_the_monitor_reads_the_controller_blocks_outputs():
     # the in-process servo and the rig's remote controller have the same output ports: the
     # monitor reads those
     target = Target(Scenario(fingers="III"), AFAP)
-    theta, u = controller_source(target)()
+    theta, u, ref = controller_source(target)()
     assert theta is target.signal("measured_angle") and u is target.signal("command")
+    assert ref is target.signal("reference")
     target.run(duration_s=0.6)  # past the step at 0.5 s
     servo = target.diagram.state(target.controller).node
     assert np.array_equal(theta, servo.theta) and np.array_equal(u, servo.u)

@@ -65,6 +65,7 @@ from brahma.rt.params import ParameterError, validate
 from brahma.rt.rtsetup import apply_node_rt, restore_thread
 from brahma.rt.signals import stop_on_signals
 from brahma.rt.timing import now_ns
+from brahma.wire.auth import RefusalReporter, auth_from
 from brahma.wire.faults import open_link
 from brahma.wire.link import Link
 from brahma.wire.schema import (
@@ -147,7 +148,10 @@ class ControllerNode:
         self.response = LatencyRecorder()  # frame arrival -> command sent (ns)
         self.counts = {"frames": 0, "commands": 0, "old_frames": 0, "bad_frames": 0,
                        "missed_frames": 0, "params": 0, "params_late": 0, "params_rejected": 0,
-                       "step_faults": 0, "commands_received": 0}
+                       "step_faults": 0, "commands_received": 0, "foreign_params": 0,
+                       "foreign_frames": 0, "foreign_commands": 0}
+        self._refusals = RefusalReporter(self.link.refusals, "[controller]", sys.stderr,
+                                         self._log_event)
         self.exit_reason = ""
         self.divisor: int | None = None  # frames' tick spacing, learnt from the first two
         self._log_path, self._joint_names = log_path, tuple(joint_names or ())
@@ -160,7 +164,17 @@ class ControllerNode:
         self.link.publish(COMMANDS_TOPIC, DacOut(tuple(self._zero.tolist())), tick=-1)
 
     # ---- the link's receive thread
+    def _from_target(self, msg: Message, what: str) -> bool:
+        """Only the target drives the node (one writer path: parameters relayed by it, its
+        frames, its commands); anything else is counted and refused."""
+        if msg.node_id == self.config.target_node:
+            return True
+        self.counts[f"foreign_{what}"] += 1
+        return False
+
     def _on_param(self, msg: Message) -> None:
+        if not self._from_target(msg, "params"):
+            return
         body = msg.body
         value = body.value
         try:
@@ -186,6 +200,8 @@ class ControllerNode:
 
     def _on_sensors(self, msg: Message) -> None:
         arrival = now_ns()
+        if not self._from_target(msg, "frames"):
+            return
         k = msg.tick
         if k < 0:  # the target's warm-up frame (declares its publisher): not a sample
             return
@@ -245,7 +261,8 @@ class ControllerNode:
 
     def _handle_commands(self) -> bool:
         """Apply pending commands; False when the node must stop."""
-        for cmd in commands_for(self._commands, self.link.node_id):
+        for cmd in commands_for(self._commands, self.link.node_id, self.config.target_node,
+                                self.counts, "foreign_commands"):
             self.counts["commands_received"] += 1
             self._last_activity = now_ns()
             if cmd == CommandCode.STOP:
@@ -286,6 +303,7 @@ class ControllerNode:
             while not stop.wait(min(cfg.heartbeat_s, 0.02)):
                 if not self._handle_commands():
                     return EXIT_OK
+                self._refusals.poll()
                 now = now_ns()
                 if now >= next_beat:
                     self.link.publish(HEARTBEAT_TOPIC, Heartbeat(self._node_state()),
@@ -320,6 +338,11 @@ class ControllerNode:
         self._report(Severity.FAULT, ControllerCode.TARGET_LOST, self.exit_reason)
         return EXIT_TARGET_LOST
 
+    def _log_event(self, event: dict[str, Any]) -> None:
+        writer = None if self.pump is None else self.pump.writer
+        if writer is not None and not writer.closed:
+            writer.write_timing(event)
+
     def _open_log(self) -> LogPump:
         """The log writer and its pump (their threads start here, at this thread's policy)."""
         writer = None
@@ -349,7 +372,8 @@ class ControllerNode:
         stats = self._sensors.stats(self.config.target_node)
         return {"node_id": self.link.node_id,
                 "target_to_controller": None if stats is None else stats.snapshot(),
-                "response": self.response.summary(), "counts": dict(self.counts)}
+                "response": self.response.summary(), "counts": dict(self.counts),
+                "refused": self.link.refusals.snapshot()}
 
     def summary(self, link: bool = True) -> dict[str, Any]:
         out = {"node_id": self.link.node_id, "exit_reason": self.exit_reason,
@@ -412,7 +436,8 @@ def run(plan: ControllerPlan) -> int:
         restore = apply_node_rt(plan.fifo_priority, "brahma controller")
     sys.setswitchinterval(0.0005)
     link = open_link(plan.node_id, inject=plan.inject, node_name=plan.node_name, rig=rig.name,
-                     listen=list(plan.listen), connect=list(plan.connect))
+                     listen=list(plan.listen), connect=list(plan.connect),
+                     auth=auth_from(plan.link_key, plan.link_senders))
     try:
         node = build(plan, rig, hand, link)
         if restore is not None:  # the log's threads (started by the node's run): normal

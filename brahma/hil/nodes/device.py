@@ -77,6 +77,7 @@ from brahma.rt.rtsetup import apply_node_rt
 from brahma.rt.signals import stop_on_signals
 from brahma.rt.stats import TimingRecorder
 from brahma.rt.timing import now_ns, wait_until
+from brahma.wire.auth import LinkAuth, RefusalReporter, auth_from
 from brahma.wire.link import Link, LinkConfig
 from brahma.wire.schema import (
     Command,
@@ -111,6 +112,7 @@ class NodeConfig:
     heartbeat_s: float = DevicePlan.heartbeat_s
     idle_timeout_s: float = DevicePlan.idle_timeout_s  # 0: never
     spin_s: float = 0.0  # busy-wait before each deadline (free mode)
+    auth: LinkAuth | None = None  # the run's link authentication (docs/link.md)
 
     def __post_init__(self) -> None:
         n = DacBoard.n_channels
@@ -217,7 +219,9 @@ class DeviceNode:
         self._owns_link = link is None
         self.link = link or Link(DriveLinkConfig(config.node_id, config.rig, config.listen,
                                                  config.connect, simulated=True,
-                                                 channels=n))
+                                                 channels=n, auth=config.auth))
+        self._refusals = RefusalReporter(self.link.refusals, f"[device {config.node_id}]",
+                                         sys.stderr)
         self._dac = self.link.subscribe(DAC_TOPIC, DacOut, queue_size=1024)
         self._commands = self.link.subscribe(COMMAND_TOPIC, Command)
         self.recorder = TimingRecorder(1 << 16)
@@ -298,6 +302,7 @@ class DeviceNode:
         return NodeState.RUNNING if axis.state.enabled else NodeState.READY
 
     def _heartbeat(self) -> None:
+        self._refusals.poll()
         for a in self.axes:
             self.link.publish(a.heartbeat_topic, Heartbeat(self._node_state(a)), tick=self._beat)
         self._beat += 1
@@ -565,7 +570,8 @@ def node_config(plan: DevicePlan) -> NodeConfig:
     return NodeConfig(node_id=plan.node_id, channels=tuple(c.channel for c in plan.channels),
                       rig=plan.rig, listen=plan.listen, connect=plan.connect, mode=plan.mode,
                       period_s=plan.period_s, watchdog_s=plan.watchdog_s,
-                      heartbeat_s=plan.heartbeat_s, idle_timeout_s=plan.idle_timeout_s)
+                      heartbeat_s=plan.heartbeat_s, idle_timeout_s=plan.idle_timeout_s,
+                      auth=auth_from(plan.link_key, plan.link_senders))
 
 
 def run(plan: DevicePlan) -> int:

@@ -54,6 +54,7 @@ from brahma.hil.remote_controller import (
 )
 from brahma.hil.rig import Rig, device_channels, device_process_name, load_rig, node_ids
 from brahma.hil.rig_boards import HybridCoupling, RigBoardSet
+from brahma.hil.safety import SafetyLimits
 from brahma.hil.scenario import Scenario, scenario_for
 from brahma.hil.target import Target, TargetOptions, TargetResult
 from brahma.hil.target_params import ParamsFile, load_params_file, param_specs
@@ -64,6 +65,7 @@ from brahma.model.params import HandModel, load_hand
 from brahma.rt import OverrunPolicy, RtSettings, RunStatus
 from brahma.rt.rtsetup import apply_thread, restore_thread
 from brahma.rt.threads import NamedThread
+from brahma.wire.auth import RefusalReporter, auth_from
 from brahma.wire.faults import open_link
 from brahma.wire.schema import BROADCAST, AckStatus, Command, CommandCode, ParamWrite, SensorsIn
 
@@ -117,7 +119,8 @@ class RigTarget:
         try:
             self.link = open_link(TARGET_ID, inject=plan.inject,
                                   node_name=rig.nodes_of("target")[0].name, rig=rig.name,
-                                  listen=[plan.listen])
+                                  listen=[plan.listen],
+                                  auth=auth_from(plan.link_key, plan.link_senders))
         except BaseException:
             if restore is not None:
                 restore_thread(restore)
@@ -141,7 +144,10 @@ class RigTarget:
             self.control = TargetControl(holds=lambda: self.boards.inhibited)
             self.target = Target(scenario, opt, hand=hand, params_file=params_file,
                                  out=self.out, boards=self.boards, controller=factory,
-                                 task_wrapper=self.control.wrap)
+                                 task_wrapper=self.control.wrap,
+                                 safety=SafetyLimits.from_hand(
+                                     hand, joints, period_s=scenario.controller_period_s,
+                                     **rig.safety))
             if list(self.target.joint_names) != joints:
                 raise ConfigError(f"rig {rig.name}: joints {joints} but the plant has "
                                   f"{list(self.target.joint_names)}")
@@ -156,6 +162,8 @@ class RigTarget:
                 ex.add_boundary_hook(self.rc.hook)
             ex.add_safe_state(self._final_records)
             self.controller_report: dict[str, Any] | None = None
+            self._refusals = RefusalReporter(self.link.refusals, "[target]", self.out,
+                                             self._log_event_record)
             self.controller_statuses: list[str] = []
             self.device_statuses: list[str] = []
             self._thread: threading.Thread | None = None
@@ -196,8 +204,11 @@ class RigTarget:
 
     def _log_event(self, event: dict[str, Any]) -> None:
         print(f"[target] {event.get('text') or event}", file=self.out, flush=True)
+        self._log_event_record(event)
+
+    def _log_event_record(self, event: dict[str, Any]) -> None:
         writer = self.target.log_writer
-        if writer is not None:
+        if writer is not None and not writer.closed:
             writer.write_timing(event)
 
     def _final_records(self, status: RunStatus) -> None:
@@ -301,7 +312,8 @@ class RigTarget:
     # ---- while running
     def poll_statuses(self) -> None:
         """Collect the controller node's and the devices' status reports (print the others
-        than link reports on `out`)."""
+        than link reports on `out`), and report the messages the link refused."""
+        self._refusals.poll()
         if self.rc is not None:
             for msg in self.rc.status.drain():
                 report = controller_link_report(msg)

@@ -7,6 +7,7 @@ import argparse
 from pathlib import Path
 
 from brahma.hil.plan import ControllerPlan
+from brahma.host.link_options import add_link_auth
 
 _DESCRIPTION = """\
 Run the servo controller of a rig as its own node on the Zenoh link. Each controller period the
@@ -56,6 +57,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--node-name", default=d.node_name,
                    help="this node's name in the rig, for --inject's nodes= (default "
                         "%(default)s)")
+    add_link_auth(p)
     p.add_argument("--no-rt", dest="rt", action="store_false",
                    help="no real-time settings (default: mlockall, gc freeze, and SCHED_FIFO "
                         "for the link's threads, which run the controller)")

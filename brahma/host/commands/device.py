@@ -9,6 +9,7 @@ from pathlib import Path
 
 from brahma.errors import UsageError
 from brahma.hil.plan import ChannelPlan, DevicePlan
+from brahma.host.link_options import add_link_auth
 
 _DESCRIPTION = """\
 Run a device node: DC motor + gearhead + encoder + load, modelled with more detail than the
@@ -85,6 +86,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "(default %(default)s: never)")
     p.add_argument("--params", dest="hand", type=Path, default=d.hand, metavar="HAND.toml",
                    help="hand parameter file (default: the built-in BRAHMA hand)")
+    add_link_auth(p)
     p.add_argument("--no-rt", dest="rt", action="store_false",
                    help="no real-time settings (default: SCHED_FIFO for the loop and the link's "
                    "threads, mlockall, collector frozen)")
