@@ -4,11 +4,11 @@ Plant rows: the loop's step (imex_midpoint, one substep of 1 ms, `PlantNode.step
 (Pinocchio's ABA inside) and in the generated C (closed form of Appendix A, called through
 cffi: the call itself, ~0.9 µs timed here for a C function that only sets a flag, is
 included), and one `pinocchio.aba` call on the same model.
-The generated plant has theta3 locked (the closed form's domain), so its rows are the flexion
-joints: finger IV (3 joints), fingers III-V (9) and the whole hand (15, where the project's
-plant can lock theta3: see docs/codegen.md); the full hand with theta3 free (20 joints) has
-Python and ABA numbers only. Servo rows: `ServoNode.step` against the
-generated servo, 12 joints (the thesis's design).
+Two plants per finger set: every joint free (theta3..theta6, the rigs' plant, the chain form
+of the closed form): finger IV (4 joints), fingers III-V (12, the classical rig) and the
+whole hand (20); and the flexion joints only (theta3 locked, `flexion_plant`): IV (3), III-V
+(9), the hand (15). Servo rows:
+`ServoNode.step` against the generated servo, 12 joints (the thesis's design).
 
     .venv/bin/python bench/bench_codegen.py [--steps 4000]
 """
@@ -27,7 +27,6 @@ import pinocchio as pin
 from brahma.blocks.plant_node import PlantNode
 from brahma.blocks.servo_node import ServoNode
 from brahma.codegen.build import load
-from brahma.codegen.errors import CodegenError
 from brahma.codegen.plant_c import plant_unit
 from brahma.codegen.plant_spec import flexion_plant, plant_spec
 from brahma.codegen.runtime import Model
@@ -64,23 +63,18 @@ def aba_cell(model: pl.PlantModel, steps: int) -> tuple[float, float]:
     return timed(lambda: pin.aba(pm, data, q, v, tau), steps)
 
 
-def plant_row(label: str, model: pl.PlantModel, steps: int, cache: Path,
-              generated: bool = True) -> list[str]:
+def plant_row(label: str, model: pl.PlantModel, steps: int, cache: Path) -> list[str]:
     node = PlantNode(model, H)
     st = node.create_state()
     u = np.linspace(-3.0, 3.0, model.n_inputs)
     py = timed(lambda: node.step(st, 0.0, u), steps)
-    row = [label, str(model.n_inputs), str(model.n_states), cell(py)]
-    if generated:
-        spec, params = plant_spec(model, H, node.method, node.substeps)
-        c = Model(load(plant_unit(spec, params), cache), params)
-        c["in_volts"][:] = u
-        step, m = c.lib.brahma_plant_step, c.m
-        cc = timed(lambda: step(m), steps)
-        row += [cell(cc), f"{py[0] / cc[0]:5.0f}x"]
-    else:
-        row += ["not generated (theta3 free)", ""]
-    return [*row, cell(aba_cell(model, steps))]
+    spec, params = plant_spec(model, H, node.method, node.substeps)
+    c = Model(load(plant_unit(spec, params), cache), params)
+    c["in_volts"][:] = u
+    step, m = c.lib.brahma_plant_step, c.m
+    cc = timed(lambda: step(m), steps)
+    return [label, str(model.n_inputs), str(model.n_states), cell(py), cell(cc),
+            f"{py[0] / cc[0]:5.0f}x", cell(aba_cell(model, steps))]
 
 
 def print_table(header: list[str], rows: list[list[str]]) -> None:
@@ -100,19 +94,16 @@ def main(argv: list[str] | None = None) -> int:
         print(f"Plant step, µs per call: median / p99 of {args.steps} single calls "
               "(imex_midpoint, h = 1 ms, reduced armature)")
         rows = []
-        for fingers, label in (("IV", "IV"), ("III,IV,V", "III-V"), ("all", "hand")):
+        sets = (("IV", "IV"), ("III,IV,V", "III-V"), ("all", "hand"))
+        for fingers, label in sets:
             for coupling in ("rigid", "flexible"):
-                try:
-                    model = flexion_plant(hand, fingers, coupling=coupling)
-                except CodegenError:  # the whole hand: see docs/codegen.md, "Limits"
-                    rows.append([f"{label} flexion {coupling}", "15", "", "",
-                                 "not built (build_plant fails)", "", ""])
-                    continue
+                model = pl.build_plant(hand, fingers, coupling=coupling)
+                rows.append(plant_row(f"{label} all joints {coupling}", model, args.steps,
+                                      cache))
+        for fingers, label in sets:
+            for coupling in ("rigid", "flexible"):
+                model = flexion_plant(hand, fingers, coupling=coupling)
                 rows.append(plant_row(f"{label} flexion {coupling}", model, args.steps, cache))
-        for coupling in ("rigid", "flexible"):
-            rows.append(plant_row(f"hand, theta3 free, {coupling}",
-                                  pl.build_plant(hand, "all", coupling=coupling), args.steps,
-                                  cache, generated=False))
         print_table(["plant", "joints", "states", "Python step", "C step (cffi)", "speed-up",
                      "pinocchio.aba"], rows)
 

@@ -5,8 +5,9 @@ Real-Time Workshop's output: a model struct holding parameters, states and signa
 function per rate; an init and a terminate; no allocation and no global state; parameters in two
 buffers, the back one written by the caller and switched in at the next tick boundary.
 
-    plant_c.plant_unit            the finger plant: closed-form rigid-body terms (Appendix A)
-                                  with the drives' affine part and the loop's integrator
+    plant_c.plant_unit            the finger plant: closed-form rigid-body terms (Appendix A,
+                                  theta3..theta6 of each finger, or theta4..6 with theta3
+                                  locked) with the drives' affine part and the loop's integrator
     servo_c.servo_unit            the servo node: integral action, saturation, anti-windup
                                   (Eq. 4.4-4.7)
     appendix_c_c.appendix_c_unit  the thesis's single-motor servo (Appendix C)

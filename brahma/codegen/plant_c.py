@@ -2,9 +2,11 @@
 printed by sympy, `expressions`) inside the drives' affine part and the loop's fixed-step
 integrator (`brahma.sim.integrators`), as `brahma.blocks.plant.PlantBlock` steps it.
 
-One rate (the base tick): `<P>_step` reads `in_volts`, writes the signals at the start of the
-step (joint_angle, motor_angle, voltage, motor_torque), advances x by h and writes shaft_angle
-(the motor angles at the end of the step, what the encoders see next). The rate of the state
+Per finger the closed form covers theta3..theta6 (the rig's plant) or theta4..6 with theta3
+locked (`PlantSpec.finger_joints`), solved by a Cholesky factorization per finger. One rate (the
+base tick): `<P>_step` reads `in_volts`, writes the signals at the start of the step
+(joint_angle, motor_angle, voltage, motor_torque), advances x by h and writes shaft_angle (the
+motor angles at the end of the step, what the encoders see next). The rate of the state
 is the project's linearly implicit form (`plant_implicit.linearly_implicit_derivatives`):
 
     [r; tau'] = Wp [x; sat(u)],  (D(q) + diag(armature)) a = tau' - C(q, v) v - G(q),  d = Q [r; a]
@@ -23,20 +25,22 @@ from brahma.codegen.errors import CodegenError
 from brahma.codegen.expressions import finger_functions, finger_prototypes
 from brahma.codegen.plant_spec import PlantParams, PlantSpec
 from brahma.codegen.unit import (
-    PARAM_FUNCTIONS,
-    PARAM_PROTOTYPES,
+    MODEL_BUFFER,
     SWAP_AT_TICK,
     CUnit,
+    api_prototypes,
     c_array,
     c_double,
     make_unit,
+    tunable_functions,
 )
+from brahma.model.lagrange_derivation import CHAIN_PARAM_NAMES, PARAM_NAMES
 
 _DECL = Template("""\
 /* $about */
 
 typedef struct {
-    double p[$nf][16];      /* closed-form constants per finger (lagrange_derivation order) */
+    double p[$nf][$npar];   /* closed-form constants per finger (lagrange_derivation order) */
     double armature[$nj];   /* kg m^2, added to D's diagonal */
     double Wp[$nr][$nr];    /* [r; tau'] = Wp [x; sat(u)] */
     double Q[$n][$nr];      /* d = Q [r; a] */
@@ -48,9 +52,7 @@ typedef struct {
 } ${P}_P;
 
 typedef struct {
-    ${P}_P params[2];       /* double buffer: params[active] runs, the other is the back one */
-    int active;
-    int swap_pending;       /* set by ${P}_params_commit, taken at the next step's start */
+""" + MODEL_BUFFER + """\
     double t;               /* s, time at the start of the next step */
     uint64_t tick;
     double x[$n];           /* continuous state */
@@ -67,10 +69,7 @@ typedef struct {
     double xt[$n];
 } ${P}_M;
 
-void ${P}_default_params(${P}_P *p);
-void ${P}_init(${P}_M *m, const ${P}_P *p);
-${param_prototypes}void ${P}_step(${P}_M *m);
-void ${P}_terminate(${P}_M *m);
+$api
 $prototypes
 """)
 
@@ -85,6 +84,7 @@ _SOURCE = Template("""\
 #define NJ $nj
 #define NR $nr
 #define NF $nf
+#define NFJ $nfj  /* joints per finger: 4 theta3..theta6, or 3 theta4..6 (theta3 locked) */
 #define NPOS $npos
 #define H_INNER $h_inner
 #define SUBSTEPS $substeps
@@ -113,29 +113,34 @@ static void rate(${P}_M *m, const ${P}_P *p, const double *x, double *d)
             m->r[JIDX[jt][i]] = s;
         }
     for (f = 0; f < NF; ++f) {
-        const double *q = x + 3 * f, *v = x + NPOS + 3 * f;
-        double D[9], c[3], g[3], b[3], L[9];
-        double *a = m->r + NX + 3 * f;
+        const double *q = x + NFJ * f, *v = x + NPOS + NFJ * f;
+        double D[NFJ * NFJ], c[NFJ], g[NFJ], b[NFJ], L[NFJ * NFJ];
+        double *a = m->r + NX + NFJ * f;
+        int k;
         ${P}_finger_mass_matrix(q, p->p[f], D);
         ${P}_finger_coriolis_torque(q, v, p->p[f], c);
         ${P}_finger_gravity(q, p->p[f], g);
-        for (i = 0; i < 3; ++i) {
-            D[4 * i] += p->armature[3 * f + i];
+        for (i = 0; i < NFJ; ++i) {
+            D[(NFJ + 1) * i] += p->armature[NFJ * f + i];
             b[i] = a[i] - (c[i] + g[i]);
         }
-        /* Cholesky D = L L' (D is symmetric positive definite) */
-        L[0] = sqrt(D[0]);
-        L[3] = D[3] / L[0];
-        L[6] = D[6] / L[0];
-        L[4] = sqrt(D[4] - L[3] * L[3]);
-        L[7] = (D[7] - L[6] * L[3]) / L[4];
-        L[8] = sqrt(D[8] - L[6] * L[6] - L[7] * L[7]);
-        b[0] = b[0] / L[0];
-        b[1] = (b[1] - L[3] * b[0]) / L[4];
-        b[2] = (b[2] - L[6] * b[0] - L[7] * b[1]) / L[8];
-        a[2] = b[2] / L[8];
-        a[1] = (b[1] - L[7] * a[2]) / L[4];
-        a[0] = (b[0] - L[3] * a[1] - L[6] * a[2]) / L[0];
+        /* Cholesky D = L L' (D is symmetric positive definite), lower triangle of L */
+        for (i = 0; i < NFJ; ++i)
+            for (j = 0; j <= i; ++j) {
+                double s = D[NFJ * i + j];
+                for (k = 0; k < j; ++k) s -= L[NFJ * i + k] * L[NFJ * j + k];
+                L[NFJ * i + j] = i == j ? sqrt(s) : s / L[NFJ * j + j];
+            }
+        for (i = 0; i < NFJ; ++i) {  /* L y = b */
+            double s = b[i];
+            for (k = 0; k < i; ++k) s -= L[NFJ * i + k] * b[k];
+            b[i] = s / L[(NFJ + 1) * i];
+        }
+        for (i = NFJ - 1; i >= 0; --i) {  /* L' a = y */
+            double s = b[i];
+            for (k = i + 1; k < NFJ; ++k) s -= L[NFJ * k + i] * a[k];
+            a[i] = s / L[(NFJ + 1) * i];
+        }
     }
     for (jt = 0; jt < NJ; ++jt)  /* Q's rows of joint jt's states (the last index is a_jt) */
         for (i = 0; i < NK - 1; ++i) {
@@ -153,19 +158,7 @@ static void inner_step(${P}_M *m, const ${P}_P *p)
 $integrator
 }
 
-void ${P}_default_params(${P}_P *p)
-{
-$defaults
-}
-
-void ${P}_init(${P}_M *m, const ${P}_P *p)
-{
-    memset(m, 0, sizeof *m);
-    m->params[0] = *p;
-    m->params[1] = *p;
-}
-
-$param_functions
+$tunable
 /* the signals at the start of the step (brahma.model.plant.output) */
 static void start_signals(${P}_M *m, const ${P}_P *p)
 {
@@ -290,15 +283,17 @@ def _layout(spec: PlantSpec) -> str:
 
 def plant_unit(spec: PlantSpec, params: PlantParams, prefix: str = "brahma_plant") -> CUnit:
     """The generated plant for `spec`, with `params` as `<prefix>_default_params`."""
-    if params.Wp.shape != (spec.n + spec.nj,) * 2 or params.Q.shape != (spec.n,
-                                                                        spec.n + spec.nj):
+    npar = len(CHAIN_PARAM_NAMES if spec.finger_joints == 4 else PARAM_NAMES)
+    if (params.Wp.shape != (spec.n + spec.nj,) * 2 or params.Q.shape != (spec.n, spec.n + spec.nj)
+            or params.p.shape != (len(spec.fingers), npar)):
         raise ValueError("plant_unit: params do not match the spec's sizes")
     check_blocks(spec, params)
     blocks = joint_blocks(spec)
     sub = dict(P=prefix, fingers=",".join(spec.fingers), coupling=spec.coupling,
                armature=spec.armature, method=spec.method, substeps=spec.substeps,
                h=c_double(spec.h), n=spec.n, nj=spec.nj, nr=spec.n + spec.nj,
-               nf=len(spec.fingers), npos=spec.npos, layout=_layout(spec),
+               nf=len(spec.fingers), nfj=spec.finger_joints, npar=params.p.shape[1],
+               npos=spec.npos, layout=_layout(spec),
                joints=", ".join(spec.joint_names), h_inner=c_double(spec.h_inner),
                nk=len(blocks[0]),
                jidx="{" + ", ".join("{" + ", ".join(map(str, b)) + "}" for b in blocks) + "}")
@@ -308,13 +303,12 @@ def plant_unit(spec: PlantSpec, params: PlantParams, prefix: str = "brahma_plant
              f"signals: {spec.nj} joints, in the order {sub['joints']}.")
     about = textwrap.fill(about, width=92, subsequent_indent="   ")
     body = _DECL.substitute(sub, about=about, prototypes=finger_prototypes(prefix),
-                            param_prototypes=PARAM_PROTOTYPES.substitute(P=prefix))
+                            api=api_prototypes(prefix))
     source = _SOURCE.substitute(
-        sub, finger_functions=finger_functions(prefix),
+        sub, finger_functions=finger_functions(prefix, spec.finger_joints == 4),
         saturate=_SATURATE if spec.saturate else "    (void)p;\n    return u;",
         integrator=_INTEGRATORS[spec.method], signals=_signals(spec),
         shaft=_motor_angle(spec, 'k'), swap=SWAP_AT_TICK,
-        param_functions=PARAM_FUNCTIONS.substitute(P=prefix),
-        defaults=_defaults(params))
+        tunable=tunable_functions(prefix, _defaults(params)))
     info = {"kind": "plant", "n": spec.n, "nj": spec.nj, "joint_names": spec.joint_names}
     return make_unit(prefix, f"finger plant, {spec.method}", body, source, info)

@@ -16,13 +16,14 @@ from typing import Any
 import numpy as np
 
 from brahma.codegen.unit import (
-    PARAM_FUNCTIONS,
-    PARAM_PROTOTYPES,
+    MODEL_BUFFER,
     SWAP_AT_TICK,
     CUnit,
+    api_prototypes,
     c_array,
     c_double,
     make_unit,
+    tunable_functions,
 )
 from brahma.control.choices import REFERENCE_KINDS
 from brahma.control.references import EDGE_TOL
@@ -61,18 +62,13 @@ typedef struct {
 } ${P}_P;
 
 typedef struct {
-    ${P}_P params[2];
-    int active;
-    int swap_pending;
+""" + MODEL_BUFFER + """\
     uint64_t tick;
     double in_t;            /* input: s, the executive's time of this step */
     double theta_ref[$m];   /* output, rad */
 } ${P}_M;
 
-void ${P}_default_params(${P}_P *p);
-void ${P}_init(${P}_M *m, const ${P}_P *p);
-${param_prototypes}void ${P}_step(${P}_M *m);
-void ${P}_terminate(${P}_M *m);
+$api
 """)
 
 _SOURCE = Template("""\
@@ -102,19 +98,7 @@ static double profile(const ${P}_P *p, double t)
     return 0.0;
 }
 
-void ${P}_default_params(${P}_P *p)
-{
-$defaults
-}
-
-void ${P}_init(${P}_M *m, const ${P}_P *p)
-{
-    memset(m, 0, sizeof *m);
-    m->params[0] = *p;
-    m->params[1] = *p;
-}
-
-$param_functions
+$tunable
 void ${P}_step(${P}_M *m)
 {
     const ${P}_P *p;
@@ -145,8 +129,8 @@ def reference_unit(params: ReferenceParams, prefix: str = "brahma_reference") ->
         *(f"    p->{k} = {c_double(getattr(params, k))};"
           for k in ("t0", "period", "duty", "omega"))])
     sub = dict(P=prefix, m=m, kinds=", ".join(f"{i} {k}" for i, k in enumerate(REFERENCE_KINDS)))
-    body = _DECL.substitute(sub, param_prototypes=PARAM_PROTOTYPES.substitute(P=prefix))
+    body = _DECL.substitute(sub, api=api_prototypes(prefix))
     source = _SOURCE.substitute(sub, edge_tol=c_double(EDGE_TOL), kind_defines=kinds,
-                                defaults=defaults, swap=SWAP_AT_TICK,
-                                param_functions=PARAM_FUNCTIONS.substitute(P=prefix))
+                                swap=SWAP_AT_TICK,
+                                tunable=tunable_functions(prefix, defaults))
     return make_unit(prefix, "reference generator", body, source, {"kind": "reference", "m": m})

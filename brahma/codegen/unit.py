@@ -19,6 +19,13 @@ $body
 """)
 
 
+# the first fields of every unit's model struct <P>_M (templates put it after "typedef struct {")
+MODEL_BUFFER = """\
+    ${P}_P params[2];       /* double buffer: params[active] runs, the other is the back one */
+    int active;
+    int swap_pending;       /* set by ${P}_params_commit, taken at the next step's start */
+"""
+
 # the double buffer of a unit's parameter block (its model struct has params[2], active and
 # swap_pending); the step calls SWAP_AT_TICK first
 PARAM_FUNCTIONS = Template("""\
@@ -38,11 +45,42 @@ PARAM_PROTOTYPES = Template("""\
 ${P}_P *${P}_params_back(${P}_M *m);  /* the back block, to write between steps */
 void ${P}_params_commit(${P}_M *m);   /* it runs from the next step on */
 """)
+_TUNABLE = Template("""\
+void ${P}_default_params(${P}_P *p)
+{
+$defaults
+}
+
+void ${P}_init(${P}_M *m, const ${P}_P *p)
+{
+${locals}    memset(m, 0, sizeof *m);
+    m->params[0] = *p;
+    m->params[1] = *p;
+${init}}
+
+""")
 SWAP_AT_TICK = """\
     if (m->swap_pending) {  /* the tick boundary: the back block becomes the running one */
         m->active = 1 - m->active;
         m->swap_pending = 0;
     }"""
+
+
+def api_prototypes(prefix: str, extra: str = "") -> str:
+    """The declarations every unit with a parameter block has (Real-Time Workshop's shape):
+    default_params, init, `extra` (more declarations), params_back/commit, step, terminate."""
+    return (f"void {prefix}_default_params({prefix}_P *p);\n"
+            f"void {prefix}_init({prefix}_M *m, const {prefix}_P *p);\n{extra}"
+            f"{PARAM_PROTOTYPES.substitute(P=prefix)}void {prefix}_step({prefix}_M *m);\n"
+            f"void {prefix}_terminate({prefix}_M *m);")
+
+
+def tunable_functions(prefix: str, defaults: str, init: str = "", local: str = "") -> str:
+    """The C of `<P>_default_params` (body `defaults`), `<P>_init` (zeroes the model, copies
+    the block into both buffers, then runs `init`; `local`: its declarations) and the double
+    buffer's params_back/commit."""
+    return (_TUNABLE.substitute(P=prefix, defaults=defaults, init=init, locals=local)
+            + PARAM_FUNCTIONS.substitute(P=prefix))
 
 
 @dataclass(frozen=True)

@@ -32,8 +32,12 @@ def _reordered(model: pin.Model, joint_names: Sequence[str]) -> pin.Model:
                            -model.friction[sl], model.friction[sl], model.damping[sl])
         new.appendBodyToJoint(jid, model.inertias[old], pin.SE3.Identity())
         new_id[old] = jid
+    # frames in the new joint order (a frame after its parent joint's and parent frame's, as
+    # buildReducedModel expects), stably: the parser's order within one joint
     frame_id = {0: 0}
-    for fid in range(1, len(model.frames)):
+    order = sorted(range(1, len(model.frames)),
+                   key=lambda f: (new_id[model.frames[f].parentJoint], f))
+    for fid in order:
         f = model.frames[fid]
         frame = pin.Frame(f.name, new_id[f.parentJoint], frame_id[f.parentFrame], f.placement,
                           f.type, f.inertia)

@@ -55,8 +55,9 @@ def implicit_derivatives(model: PlantModel, data: PlantData, x: np.ndarray, u: n
     return out
 
 
-def _linearly_implicit_matrices(model: PlantModel, h: float, theta: float) -> tuple:
-    """W' and Q of `linearly_implicit_derivatives`, and the model with the extra armature."""
+def linearly_implicit_matrices(model: PlantModel, h: float, theta: float) -> tuple:
+    """(W', Q, the model with the extra armature, its data, a work vector) of
+    `linearly_implicit_derivatives`; also what the generated plant is built from."""
     L = model.layout
     n, nj = L.n, L.nj
     F, Wt = model.W[:n], model.W[n:]  # [F G] and [T S]
@@ -94,7 +95,7 @@ def linearly_implicit_derivatives(model: PlantModel, data: PlantData, x: np.ndar
     key = ("linear", h, theta)
     cached = data.implicit.get(key)
     if cached is None:
-        cached = data.implicit[key] = _linearly_implicit_matrices(model, h, theta)
+        cached = data.implicit[key] = linearly_implicit_matrices(model, h, theta)
     Wp, Q, pm, pd, r = cached
     L = model.layout
     xu = data.xu

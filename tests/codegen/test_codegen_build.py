@@ -24,6 +24,7 @@ from brahma.control.appendix_c import AppendixCServo
 from brahma.control.servo import ServoController
 from brahma.io.codes import IP_BIPOLAR_10V_12BIT
 from brahma.io.encoder import EncoderModel
+from brahma.model.plant import build_plant
 
 STRICT = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic")
 
@@ -40,6 +41,8 @@ def units(hand) -> list[CUnit]:
                 out.append(plant_unit(*plant_spec(model, 1e-3, method, 2)))
     model = flexion_plant(hand, "IV", saturate=False)
     out.append(plant_unit(*plant_spec(model, 1e-3)))
+    for coupling in ("rigid", "flexible"):  # theta3 free: the chain form
+        out.append(plant_unit(*plant_spec(build_plant(hand, "IV,V", coupling=coupling), 1e-3)))
     enc = EncoderModel.from_actuator(hand.actuator)
     K = [[1.0, 0.5, 2.0]]
     for integrator in ("forward_euler", "trapezoidal"):

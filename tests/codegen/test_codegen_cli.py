@@ -10,11 +10,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from brahma.codegen.plant_spec import flexion_plant, plant_spec
+from brahma.codegen.plant_spec import plant_spec
 from brahma.codegen.runtime import view
 from brahma.codegen.unit import CUnit
 from brahma.hil.rig import load_rig
 from brahma.host.cli import main
+from brahma.model.plant import build_plant
 
 HEAVY = ("numpy", "scipy", "sympy", "pinocchio", "cffi", "control")
 
@@ -44,7 +45,7 @@ def test_writes_the_rigs_units(written, capsys) -> None:
 def test_written_plant_holds_the_rigs_parameters(written, hand, build_c) -> None:
     out, _ = written
     rig = load_rig("classical")
-    model = flexion_plant(hand, rig.fingers, coupling=rig.coupling)
+    model = build_plant(hand, rig.fingers, coupling=rig.coupling)  # all 12 joints
     _, params = plant_spec(model, 1.0 / rig.base_hz)
     loaded = build_c(unit_from(out, "brahma_plant"))
     p = loaded.ffi.new("brahma_plant_P *")

@@ -1,11 +1,11 @@
 """The three generated units in a closed loop against the Python blocks in the same loop:
 plant (flexible coupling, imex_midpoint at 1 ms) -> encoders -> counters -> servo (4 ms) ->
-DAC -> plant, with steps of the references (Eq. 4.17's amplitudes for the flexion joints of
+DAC -> plant, with steps of the references (Eq. 4.17's amplitudes for the 12 joints of
 fingers III-V) at 0.1 s. DAC codes and counts must be equal at every sample, the plant state
 within 1e-12 of its range.
 
-The servo's gain is the thesis's nominal design restricted to the flexion joints (the
-generated plant has theta3 locked; the design is for all 12 joints)."""
+The plant is the classical rig's (`build_plant`: fingers III-V, every joint, theta3 free) and
+the servo's gain the thesis's nominal design for it."""
 
 from __future__ import annotations
 
@@ -18,10 +18,11 @@ from brahma.blocks.servo_node import ServoNode
 from brahma.blocks.sim_boards import SimBoardSet
 from brahma.codegen.boards_c import boards_spec, boards_unit
 from brahma.codegen.plant_c import plant_unit
-from brahma.codegen.plant_spec import flexion_plant, plant_spec
+from brahma.codegen.plant_spec import plant_spec
 from brahma.codegen.runtime import Model, view
 from brahma.codegen.servo_c import servo_params, servo_spec, servo_unit
 from brahma.control.design import design_gain
+from brahma.model.plant import build_plant
 
 H, DIVISOR, TICKS = 1e-3, 4, 1200
 EQ_4_17 = np.array([0.1, 0.2, 0.3, 0.4, 0.31, 0.5, 0.6, 0.7, 0.61, 0.8, 0.9, 1.0])  # spec §4
@@ -29,14 +30,12 @@ EQ_4_17 = np.array([0.1, 0.2, 0.3, 0.4, 0.31, 0.5, 0.6, 0.7, 0.61, 0.8, 0.9, 1.0
 
 @pytest.fixture(scope="module")
 def loop(hand):
-    model = flexion_plant(hand, "III,IV,V", coupling="flexible")
+    model = build_plant(hand, "III,IV,V", coupling="flexible")
     node = PlantNode(model, H)
     d = design_gain(hand, "III,IV,V")
-    flex = np.array([i for i in range(12) if i % 4])  # theta4..6 of each finger
-    K = d.K[np.ix_(flex, np.concatenate([flex, 12 + flex, 24 + flex]))]
-    E = np.hstack([np.eye(9), np.zeros((9, 9))])
-    servo = ServoNode(K, E, node.encoder, H * DIVISOR)
-    return model, node, servo, EQ_4_17[flex]
+    assert d.plant.joint_names == model.joint_names
+    servo = ServoNode(d.K, d.E, node.encoder, H * DIVISOR)
+    return model, node, servo, EQ_4_17
 
 
 def test_closed_loop_matches_python(loop, build_c) -> None:

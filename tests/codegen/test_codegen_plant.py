@@ -1,7 +1,8 @@
 """The generated finger plant against the project's Python plant, sample for sample: the same
-model (`flexion_plant`: theta4..6 of fingers III, IV, V free, theta3 locked), the same initial
-state and the same voltages, stepped at the rig's 1 ms by `PlantNode` (Pinocchio's ABA) and by
-the C (the closed form of Appendix A and a 3x3 Cholesky solve per finger).
+model, the same initial state and the same voltages, stepped at the rig's 1 ms by `PlantNode`
+(Pinocchio's ABA) and by the C (the closed form of Appendix A and a Cholesky solve per finger).
+Two models of fingers III, IV, V: the classical rig's plant (`build_plant`, all 12 joints,
+theta3 free: the chain form) and `flexion_plant` (theta4..6 free, theta3 locked).
 
 The two compute the joint accelerations by different algorithms and sum the matrix products
 in different orders (BLAS against a plain loop), so they are not bit-identical; the bound is
@@ -21,6 +22,8 @@ from brahma.codegen.plant_spec import METHODS, flexion_plant, plant_spec
 from brahma.codegen.runtime import Model, view
 from brahma.model import lagrange
 from brahma.model import lagrange_generated as gen
+from brahma.model.lagrange_derivation import chain_params
+from brahma.model.plant import build_plant
 
 H = 1e-3  # the rig's base tick
 STEPS = 300
@@ -38,9 +41,12 @@ def voltages(kind: str, nj: int) -> np.ndarray:
     return 12.0 * np.sin(2 * np.pi * 4.0 * t[:, None] + 0.5 * j[None, :])
 
 
+PLANTS = {"rig": build_plant, "flexion": flexion_plant}  # theta3 free / locked
+
+
 def run_both(hand, build_c, coupling: str, method: str, kind: str, armature: str = "reduced",
-             q0: float = 0.2) -> dict[str, float]:
-    model = flexion_plant(hand, "III,IV,V", coupling=coupling, armature=armature)
+             q0: float = 0.2, plant: str = "rig") -> dict[str, float]:
+    model = PLANTS[plant](hand, "III,IV,V", coupling=coupling, armature=armature)
     node = PlantNode(model, H, method)  # auto substeps, as the loop builds it
     spec, params = plant_spec(model, H, method, node.substeps)
     c = Model(build_c(plant_unit(spec, params)), params)
@@ -65,23 +71,43 @@ def run_both(hand, build_c, coupling: str, method: str, kind: str, armature: str
     return {name: scaled_error(np.array(cc[name]), np.array(py[name])) for name in py}
 
 
+@pytest.mark.parametrize("plant", ["rig", "flexion"])
 @pytest.mark.parametrize("kind", ["step", "sine"])
 @pytest.mark.parametrize("coupling", ["rigid", "flexible"])
-def test_loop_integrator_matches_python(hand, build_c, coupling: str, kind: str) -> None:
-    errors = run_both(hand, build_c, coupling, "imex_midpoint", kind)
+def test_loop_integrator_matches_python(hand, build_c, coupling: str, kind: str,
+                                        plant: str) -> None:
+    errors = run_both(hand, build_c, coupling, "imex_midpoint", kind, plant=plant)
     assert max(errors.values()) <= TOL, errors
 
 
+@pytest.mark.parametrize("plant", ["rig", "flexion"])
 @pytest.mark.parametrize("method", [m for m in METHODS if m != "imex_midpoint"])
 @pytest.mark.parametrize("coupling", ["rigid", "flexible"])
-def test_other_integrators_match_python(hand, build_c, coupling: str, method: str) -> None:
-    errors = run_both(hand, build_c, coupling, method, "sine")
+def test_other_integrators_match_python(hand, build_c, coupling: str, method: str,
+                                        plant: str) -> None:
+    errors = run_both(hand, build_c, coupling, method, "sine", plant=plant)
     assert max(errors.values()) <= TOL, errors
 
 
-def test_full_armature_matches_python(hand, build_c) -> None:
-    errors = run_both(hand, build_c, "flexible", "imex_midpoint", "step", armature="full")
+@pytest.mark.parametrize("plant", ["rig", "flexion"])
+def test_full_armature_matches_python(hand, build_c, plant: str) -> None:
+    errors = run_both(hand, build_c, "flexible", "imex_midpoint", "step", armature="full",
+                      plant=plant)
     assert max(errors.values()) <= TOL, errors
+
+
+def test_the_rig_plant_moves_theta3(hand, build_c) -> None:
+    # theta3 is a state of the C plant and the voltages move it (not a locked zero)
+    model = build_plant(hand, "III,IV,V", coupling="flexible")
+    node = PlantNode(model, H)
+    spec, params = plant_spec(model, H, node.method, node.substeps)
+    c = Model(build_c(plant_unit(spec, params)), params)
+    c["x"][:] = node.create_state(np.zeros(12)).x
+    for u in voltages("step", 12):
+        c["in_volts"][:] = u
+        c.step()
+    theta3 = [model.joint_names.index(f"{f}_theta3") for f in ("III", "IV", "V")]
+    assert np.all(np.abs(c["joint_angle"][theta3]) > 1e-3)
 
 
 def test_the_comparison_sees_a_wrong_plant(hand, build_c) -> None:
@@ -120,3 +146,23 @@ def test_closed_form_terms_are_bit_identical(hand, build_c) -> None:
         assert np.array_equal(view(ffi, out)[:3], gen.coriolis_torque(qs, dqs, fd.params))
         lib.brahma_plant_finger_gravity(q, p, out)
         assert np.array_equal(view(ffi, out)[:3], gen.gravity(qs, fd.params))
+
+
+def test_chain_terms_are_bit_identical(hand, build_c) -> None:
+    model = build_plant(hand, "IV")
+    spec, params = plant_spec(model, H)
+    loaded = build_c(plant_unit(spec, params))
+    ffi, lib = loaded.ffi, loaded.lib
+    values = chain_params(hand, "IV", model.posture)
+    p = ffi.new(f"double[{len(values)}]", list(values))
+    q, dq, out = ffi.new("double[4]"), ffi.new("double[4]"), ffi.new("double[16]")
+    rng = np.random.default_rng(6)
+    for _ in range(500):
+        qs, dqs = rng.uniform(-np.pi, np.pi, 4), rng.uniform(-20.0, 20.0, 4)
+        q[0:4], dq[0:4] = list(qs), list(dqs)
+        lib.brahma_plant_finger_mass_matrix(q, p, out)
+        assert np.array_equal(view(ffi, out).reshape(4, 4), gen.chain_mass_matrix(qs, values))
+        lib.brahma_plant_finger_coriolis_torque(q, dq, p, out)
+        assert np.array_equal(view(ffi, out)[:4], gen.chain_coriolis_torque(qs, dqs, values))
+        lib.brahma_plant_finger_gravity(q, p, out)
+        assert np.array_equal(view(ffi, out)[:4], gen.chain_gravity(qs, values))

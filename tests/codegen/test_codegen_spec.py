@@ -11,9 +11,11 @@ from brahma.errors import ConfigError
 from brahma.model.plant import build_plant
 
 
-def test_theta3_free_is_refused(hand) -> None:
-    with pytest.raises(CodegenError, match="theta3 locked"):
-        plant_spec(build_plant(hand, "IV"), 1e-3)
+def test_joint_sets_other_than_whole_fingers_or_flexion_are_refused(hand) -> None:
+    assert plant_spec(build_plant(hand, "IV"), 1e-3)[0].finger_joints == 4
+    assert plant_spec(flexion_plant(hand, "IV"), 1e-3)[0].finger_joints == 3
+    with pytest.raises(CodegenError, match=r"this model's joints are IV_theta3, IV_theta4$"):
+        plant_spec(build_plant(hand, "IV", joints=["IV_theta3", "IV_theta4"]), 1e-3)
 
 
 @pytest.mark.parametrize(("method", "substeps", "message"), [
@@ -48,16 +50,12 @@ def test_drives_coupled_across_joints_are_refused(hand) -> None:
         check_blocks(spec, params)
 
 
-def test_fingers_the_project_cannot_lock_give_a_clear_error(hand) -> None:
-    # build_plant(..., joints=...) fails inside Pinocchio for finger sets whose URDF order
-    # differs from the hand's (see docs/codegen.md): the generator then says so, it does not
-    # pass Pinocchio's ValueError on (once that is fixed, the model simply builds)
-    try:
-        model = flexion_plant(hand, "II,III")
-    except CodegenError as exc:
-        assert "cannot lock theta3 of fingers II, III" in str(exc)
-    else:
-        assert model.joint_names[0] == "II_theta4"
+def test_flexion_plants_of_any_finger_set_build(hand) -> None:
+    # build_plant(..., joints=...) once failed inside Pinocchio for finger sets whose URDF
+    # order differs from the hand's (fixed in brahma.model.multibody)
+    for fingers, first in (("II,III", "II_theta4"), ("all", "I_theta4")):
+        spec, _ = plant_spec(flexion_plant(hand, fingers), 1e-3)
+        assert spec.joint_names[0] == first and spec.finger_joints == 3
 
 
 def test_bad_choices_keep_their_own_error(hand) -> None:

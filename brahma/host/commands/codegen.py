@@ -14,9 +14,9 @@ Write C99 sources and headers for the blocks of a rig's loop, in the shape of Re
 Workshop's code (a model struct of parameters, states and signals; an init, one step per rate,
 a terminate; no allocation; the parameter block double-buffered, swapped at a tick boundary):
 
-  brahma_plant.{h,c}   the rig's fingers (the closed form of Appendix A: theta4..6 of each
-                       finger, theta3 locked at 0) with their drives and the loop's fixed-step
-                       integrator, one step per base tick
+  brahma_plant.{h,c}   the rig's plant, every joint (the closed form of Appendix A over each
+                       finger's chain theta3..theta6) with its drives and the loop's fixed-step
+                       integrator, one step per base tick: the plant the target runs
   brahma_servo.{h,c}   the servo node (Eq. 4.4-4.7) of all the rig's joints with the gain the
                        target designs (eigenstructure assignment), one step per controller period
   brahma_boards.{h,c}  the IP220 DAC, IP320 ADC and IP-Quadrature counters of the rig's joints
@@ -66,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
     from brahma.codegen.boards_c import boards_spec, boards_unit
     from brahma.codegen.build import compile_check
     from brahma.codegen.plant_c import plant_unit
-    from brahma.codegen.plant_spec import flexion_plant, plant_spec
+    from brahma.codegen.plant_spec import plant_spec
     from brahma.codegen.reference_c import reference_params, reference_unit
     from brahma.codegen.servo_c import servo_params, servo_spec, servo_unit
     from brahma.codegen.unit import write_units
@@ -76,6 +76,7 @@ def run(args: argparse.Namespace) -> int:
     from brahma.hil.scenario import scenario_for
     from brahma.hil.target_params import default_values
     from brahma.model.params import load_hand
+    from brahma.model.plant import build_plant
 
     out = _out_dir(args.out)
     if args.substeps is not None and args.substeps < 1:
@@ -85,8 +86,8 @@ def run(args: argparse.Namespace) -> int:
     rig = load_rig(args.rig)
     sc = scenario_for(rig, **choices)
     hand = load_hand(args.params)
-    model = flexion_plant(hand, sc.fingers, coupling=sc.coupling, armature=sc.armature,
-                          posture=sc.posture)
+    model = build_plant(hand, sc.fingers, coupling=sc.coupling, armature=sc.armature,
+                        posture=sc.posture)
     node = PlantNode(model, sc.base_period_s, sc.integrator, sc.substeps)
     plant = plant_unit(*plant_spec(model, node.h, node.method, node.substeps))
     design = design_gain(hand, sc.fingers, sc.eigenvalues, sc.posture)
@@ -109,8 +110,8 @@ def run(args: argparse.Namespace) -> int:
     except OSError as exc:
         raise UsageError(f"--out {out}: cannot write: {exc.strerror or exc}") from exc
     what = {
-        "brahma_plant": f"plant of {model.n_inputs} joints ({', '.join(model.joint_names)}; "
-                        f"theta3 locked), {model.coupling} coupling, {model.armature} "
+        "brahma_plant": f"plant of {model.n_inputs} joints ({', '.join(model.joint_names)}"
+                        f"), {model.coupling} coupling, {model.armature} "
                         f"armature, {node.method} x{node.substeps} per {node.h * 1e3:g} ms",
         "brahma_servo": f"servo of {servo.m} joints at {servo.Ts * 1e3:g} ms, eigenvalues "
                         f"{sc.eigenvalues}",
