@@ -14,7 +14,9 @@
         c.upload_gains_for_eigs("motor.npz", "-8+8j,-20")   # K by eigenstructure assignment
 
 A request that the target refuses raises `RejectedError` (its `ack` has the status and the reason);
-no answer in `timeout_s` raises `TimeoutError`.
+no answer in `timeout_s` raises `TimeoutError`. With a token, every request carries it (so the
+server serves even reads in its authenticated lane, ahead of unauthenticated traffic), and
+E-stop goes on its own topic (the server's reserved path, docs/external_mode.md "Abuse").
 """
 
 from __future__ import annotations
@@ -54,7 +56,14 @@ from brahma.hil.external.protocol import (
     decode_body,
     encode_body,
 )
-from brahma.hil.external.server import REQUEST_TOPIC, SERVER_NODE, reply_topic, stream_topic
+from brahma.hil.external.server import (
+    ESTOP_TOPIC,
+    REQUEST_TOPIC,
+    SERVER_NODE,
+    estop_reply_topic,
+    reply_topic,
+    stream_topic,
+)
 from brahma.host.client_defaults import TOKEN_ENV
 from brahma.wire.link import Link
 from brahma.wire.schema import BROADCAST, CommandCode, External, Message, MessageError
@@ -149,13 +158,16 @@ class ExternalModeClient:
         self.token = token or ""
         self.timeout_s = timeout_s
         self.server_node = server_node
-        self._replies: dict[int, ExtBody] = {}
-        self._waiting: set[int] = set()
+        # replies by (request topic, seq): each topic counts its own sequence numbers
+        self._replies: dict[tuple[str, int], ExtBody] = {}
+        self._waiting: set[tuple[str, int]] = set()
         self._cond = threading.Condition()
         self._stream: SignalStream | None = None
         self.stream_errors = 0
-        link.subscribe(reply_topic(link.node_id), External, callback=self._on_reply,
-                       queue_size=1)
+        link.subscribe(reply_topic(link.node_id), External,
+                       callback=lambda m: self._on_reply(REQUEST_TOPIC, m), queue_size=1)
+        link.subscribe(estop_reply_topic(link.node_id), External,
+                       callback=lambda m: self._on_reply(ESTOP_TOPIC, m), queue_size=1)
         link.subscribe(stream_topic(link.node_id), External, callback=self._on_stream,
                        queue_size=1)
 
@@ -181,7 +193,7 @@ class ExternalModeClient:
         deadline = time.monotonic() + timeout_s
         while (left := deadline - time.monotonic()) > 0:
             try:
-                self._request(GetStatus(), RunReport, timeout_s=min(0.25, left))
+                self._request(GetStatus(self.token), RunReport, timeout_s=min(0.25, left))
                 return
             except TimeoutError:
                 continue
@@ -189,15 +201,15 @@ class ExternalModeClient:
                                 f"{timeout_s} s")
 
     # ---- plumbing
-    def _on_reply(self, msg: Message) -> None:  # Zenoh's thread
+    def _on_reply(self, topic: str, msg: Message) -> None:  # Zenoh's thread
         try:
             body = decode_body(msg.body)
         except MessageError:
             return
-        seq = getattr(body, "acked_seq", None)
+        key = (topic, getattr(body, "acked_seq", -1))
         with self._cond:
-            if seq in self._waiting:
-                self._replies[seq] = body
+            if key in self._waiting:
+                self._replies[key] = body
                 self._cond.notify_all()
 
     def _on_stream(self, msg: Message) -> None:  # Zenoh's thread
@@ -210,17 +222,19 @@ class ExternalModeClient:
         if stream is not None and not stream.closed:
             stream._deliver(body)
 
-    def _request(self, body: ExtBody, expect: type, timeout_s: float | None = None) -> Any:
-        """Send `body`, wait for its reply; an error Ack raises RejectedError."""
+    def _request(self, body: ExtBody, expect: type, timeout_s: float | None = None,
+                 topic: str = REQUEST_TOPIC) -> Any:
+        """Send `body` on `topic`, wait for its reply; an error Ack raises RejectedError."""
         timeout_s = self.timeout_s if timeout_s is None else timeout_s
         with self._cond:  # hold the lock so the reply cannot be dropped before we wait for it
-            sent = self._link.publish(REQUEST_TOPIC, encode_body(body), tick=-1)
-            self._waiting.add(sent.seq)
+            sent = self._link.publish(topic, encode_body(body), tick=-1)
+            key = (topic, sent.seq)
+            self._waiting.add(key)
             try:
-                got = self._cond.wait_for(lambda: sent.seq in self._replies, timeout_s)
-                reply = self._replies.pop(sent.seq, None)
+                got = self._cond.wait_for(lambda: key in self._replies, timeout_s)
+                reply = self._replies.pop(key, None)
             finally:
-                self._waiting.discard(sent.seq)
+                self._waiting.discard(key)
         if not got or reply is None:
             raise TimeoutError(f"no answer to {type(body).__name__} within {timeout_s} s")
         if isinstance(reply, Ack) and (expect is not Ack or not reply.ok):
@@ -233,7 +247,7 @@ class ExternalModeClient:
     # ---- reading
     def params(self, names: Sequence[str] = ()) -> list[ParamInfo]:
         """The parameters (all, or these), with spec, current value and version."""
-        return list(self._request(ListParams(tuple(names)), ParamList).params)
+        return list(self._request(ListParams(tuple(names), self.token), ParamList).params)
 
     def param(self, name: str) -> ParamInfo:
         return self.params([name])[0]
@@ -243,10 +257,10 @@ class ExternalModeClient:
         return self.param(name).python_value()
 
     def signals(self, names: Sequence[str] = ()) -> list[SignalInfo]:
-        return list(self._request(ListSignals(tuple(names)), SignalList).signals)
+        return list(self._request(ListSignals(tuple(names), self.token), SignalList).signals)
 
     def status(self) -> RunReport:
-        return self._request(GetStatus(), RunReport)
+        return self._request(GetStatus(self.token), RunReport)
 
     # ---- writing
     def set(self, name: str, value: Any) -> Ack:
@@ -270,8 +284,9 @@ class ExternalModeClient:
         return self._command(CommandCode.RESET)
 
     def estop(self) -> Ack:
-        """Latch the target's outputs at 0; Ack.tick: outputs are 0 after this tick."""
-        return self._command(CommandCode.ESTOP)
+        """Latch the target's outputs at 0; Ack.tick: outputs are 0 after this tick. Sent on
+        the server's E-stop topic (its own path, never behind other requests)."""
+        return self._request(RunCommand(CommandCode.ESTOP, self.token), Ack, topic=ESTOP_TOPIC)
 
     # ---- streaming
     def stream(self, names: Sequence[str],
@@ -285,7 +300,7 @@ class ExternalModeClient:
         stream = SignalStream(self, tuple(names), sample_hz, callback, on_report, maxlen)
         self._stream = stream
         try:
-            self._request(StreamRequest(tuple(names), sample_hz), Ack)
+            self._request(StreamRequest(tuple(names), sample_hz, self.token), Ack)
         except BaseException:
             self._stream = old
             raise
@@ -297,7 +312,8 @@ class ExternalModeClient:
         if self._stream is stream:
             self._stream = None
             if not self._link.closed:
-                self._request(StreamRequest((), 1.0), Ack, timeout_s=min(1.0, self.timeout_s))
+                self._request(StreamRequest((), 1.0, self.token), Ack,
+                              timeout_s=min(1.0, self.timeout_s))
 
     # ---- design on the host, upload to the target
     def upload_gains_for_eigs(self, model: str | Path | LinearModel,

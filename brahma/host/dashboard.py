@@ -14,8 +14,12 @@ A Starlette app served by uvicorn on 127.0.0.1. It talks to the target through o
                     {"op": "eigs", "id", "eigs": "-8+8j,-20", "token"}
                     {"op": "select", "signals": [...]}         (extra signals to stream)
 
-Only pages served by the dashboard itself may open the socket (the Origin must be its host).
-Every write and command from a page must carry the dashboard's token (checked here with
+Only pages served by the dashboard itself may open the socket (the Origin must be its host),
+and every request must name the dashboard's host (a loopback name, or the address it was told to
+bind): a page of another name that resolves to 127.0.0.1 (DNS rebinding) gets 421 and a refused
+socket (`check_host`). A page message larger than `MAX_MESSAGE_BYTES` or nested deeper than
+`MAX_DEPTH` is refused with a reply saying so (`parse_message`). Every write and command from a
+page must carry the dashboard's token (checked here with
 `hmac.compare_digest` on every message); a dashboard started without a token is read-only. The
 target checks its own token again. Samples are pushed at `update_hz` (default 20 frames/s).
 """
@@ -41,6 +45,8 @@ from starlette.requests import Request
 from starlette.responses import FileResponse, JSONResponse
 from starlette.routing import Mount, Route, WebSocketRoute
 from starlette.staticfiles import StaticFiles
+from starlette.types import ASGIApp, Receive, Send
+from starlette.types import Scope as AsgiScope
 from starlette.websockets import WebSocket, WebSocketDisconnect
 
 from brahma.errors import BrahmaError, ConfigError
@@ -52,6 +58,104 @@ from brahma.host.scopes import DEFAULT_SCOPES, Scope
 log = logging.getLogger("brahma.host.dashboard")
 STATIC = Path(__file__).with_name("static")
 FULL_VALUE_MAX = 64  # arrays up to this size are sent whole; larger ones as norm + shape
+MAX_MESSAGE_BYTES = 256 * 1024  # a page message (a 12x36 gain as JSON is about 10 kB)
+MAX_DEPTH = 8  # nesting of a page message (a matrix value is 3 deep)
+LOOPBACK_NAMES = ("127.0.0.1", "localhost", "::1")
+SEND_TIMEOUT_S = 5.0  # a page that takes no frame for this long is dropped (not reading)
+
+
+class PageMessageError(ValueError):
+    """A page message the dashboard refuses; the text says why (sent back in the reply)."""
+
+
+def parse_message(text: str) -> dict[str, Any]:
+    """A page message: a JSON object of at most MAX_MESSAGE_BYTES and MAX_DEPTH levels."""
+    size = len(text.encode("utf-8", "surrogatepass"))
+    if size > MAX_MESSAGE_BYTES:
+        raise PageMessageError(f"message of {size} bytes refused: at most {MAX_MESSAGE_BYTES}")
+    if _bracket_depth(text) > MAX_DEPTH:
+        raise PageMessageError(f"message nested deeper than {MAX_DEPTH} levels refused")
+    try:
+        msg = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise PageMessageError(f"not JSON ({e.msg} at character {e.pos})") from None
+    if not isinstance(msg, dict):
+        raise PageMessageError(f"expected a JSON object, got {type(msg).__name__}")
+    return msg
+
+
+def _bracket_depth(text: str) -> int:
+    """The deepest nesting of [ and { outside JSON strings (before parsing, so a deep message
+    costs one pass and never the parser's recursion)."""
+    depth = deepest = 0
+    in_string = escaped = False
+    for c in text:
+        if in_string:
+            if escaped:
+                escaped = False
+            elif c == "\\":
+                escaped = True
+            elif c == '"':
+                in_string = False
+        elif c == '"':
+            in_string = True
+        elif c in "[{":
+            depth += 1
+            if depth > deepest:
+                deepest = depth
+                if deepest > MAX_DEPTH:
+                    break
+        elif c in "]}":
+            depth -= 1
+    return deepest
+
+
+def host_name(header: str) -> str:
+    """The host of a Host header or an Origin's netloc, without port or brackets, lowercase."""
+    netloc = header.rsplit("@", 1)[-1]
+    if netloc.startswith("["):
+        return netloc[1:].split("]", 1)[0].lower()
+    return netloc.rsplit(":", 1)[0].lower() if netloc.count(":") == 1 else netloc.lower()
+
+
+class HostCheck:
+    """ASGI middleware: a request (HTTP or WebSocket) whose Host header does not name one of
+    `allowed` is refused (HTTP 421, socket closed 1008), as is a WebSocket whose Origin is
+    present and not the same host and port: a DNS-rebound page has the attacker's name."""
+
+    def __init__(self, app: ASGIApp, allowed: Sequence[str]) -> None:
+        self.app, self.allowed = app, {h.lower() for h in allowed}
+
+    async def __call__(self, scope: AsgiScope, receive: Receive, send: Send) -> None:
+        if scope["type"] not in ("http", "websocket"):
+            await self.app(scope, receive, send)
+            return
+        headers = {k.decode("latin-1"): v.decode("latin-1") for k, v in scope["headers"]}
+        why = check_host(headers.get("host"), headers.get("origin"), self.allowed,
+                         scope["type"] == "websocket")
+        if not why:
+            await self.app(scope, receive, send)
+            return
+        log.warning("dashboard: %s %s refused: %s", scope["type"], scope.get("path"), why)
+        if scope["type"] == "websocket":
+            await send({"type": "websocket.close", "code": 1008, "reason": why[:120]})
+            return
+        body = f"refused: {why}\n".encode()
+        await send({"type": "http.response.start", "status": 421,
+                    "headers": [(b"content-type", b"text/plain; charset=utf-8"),
+                                (b"content-length", str(len(body)).encode())]})
+        await send({"type": "http.response.body", "body": body})
+
+
+def check_host(host: str | None, origin: str | None, allowed: set[str] | Sequence[str],
+               websocket: bool) -> str:
+    """Why a request with these Host and Origin headers is refused ('' if it is not)."""
+    if not host or host_name(host) not in allowed:
+        return (f"Host header {host!r} is not this dashboard's (expected one of "
+                f"{sorted(allowed)}: DNS rebinding?)")
+    if websocket and origin is not None and urlsplit(origin).netloc.lower() != host.lower():
+        return f"WebSocket from origin {origin!r} is not from this dashboard's page ({host})"
+    return ""
 
 
 def _finite_list(a: np.ndarray) -> list:
@@ -221,12 +325,20 @@ class DashboardHub:
         return changed
 
     async def broadcast(self, message: dict[str, Any]) -> None:
+        """`message` to every page at once; a page that does not take it within SEND_TIMEOUT_S
+        (gone, or not reading: its socket's buffers full) is dropped, so it cannot stall the
+        others."""
         text = json.dumps(message)
-        for sid, ws in list(self._sockets.items()):
-            try:
-                await ws.send_text(text)
-            except Exception:  # a page that went away
-                self._sockets.pop(sid, None)
+        sockets = list(self._sockets.items())
+        results = await asyncio.gather(*(asyncio.wait_for(ws.send_text(text), SEND_TIMEOUT_S)
+                                         for _, ws in sockets), return_exceptions=True)
+        for (sid, ws), r in zip(sockets, results, strict=True):
+            if isinstance(r, BaseException):
+                if self._sockets.pop(sid, None) is not None and isinstance(r, TimeoutError):
+                    log.warning("dashboard: a page not reading for %g s dropped",
+                                SEND_TIMEOUT_S)
+                    with contextlib.suppress(Exception):
+                        await asyncio.wait_for(ws.close(code=1008), 1.0)
 
     async def pump(self) -> None:
         """Push data at update_hz and parameters when they change, until cancelled."""
@@ -250,11 +362,7 @@ class DashboardHub:
             await asyncio.sleep(next_t - loop.time())
 
     async def serve_socket(self, ws: WebSocket) -> None:
-        origin = ws.headers.get("origin")
-        if origin is not None and urlsplit(origin).netloc != ws.headers.get("host"):
-            log.warning("dashboard: WebSocket from origin %r refused", origin)
-            await ws.close(code=1008)  # another site's page must not read the target
-            return
+        # Host and Origin were checked by HostCheck: another site's page must not read the target
         await ws.accept()
         sid = next(self._ids)
         await ws.send_text(json.dumps(self.init_message()))
@@ -262,12 +370,11 @@ class DashboardHub:
         try:
             while True:
                 try:
-                    msg = json.loads(await ws.receive_text())
-                except json.JSONDecodeError:
+                    msg = parse_message(await ws.receive_text())
+                except PageMessageError as e:
+                    log.warning("dashboard: page message refused: %s", e)
                     await ws.send_text(json.dumps({"type": "reply", "id": None, "ok": False,
-                                                   "text": "not JSON"}))
-                    continue
-                if not isinstance(msg, dict):
+                                                   "text": str(e)}))
                     continue
                 reply = await asyncio.to_thread(self.handle, sid, msg)
                 if reply is not None:
@@ -283,8 +390,8 @@ class DashboardHub:
                 await asyncio.to_thread(self.restream)
 
 
-def create_app(hub: DashboardHub) -> Starlette:
-    """The Starlette app: / (the page), /static, /ws, /api/state."""
+def create_app(hub: DashboardHub, hosts: Sequence[str] = LOOPBACK_NAMES) -> ASGIApp:
+    """The app: / (the page), /static, /ws, /api/state, behind `HostCheck` for `hosts`."""
 
     async def index(request: Request) -> FileResponse:
         return FileResponse(STATIC / "index.html")
@@ -304,10 +411,11 @@ def create_app(hub: DashboardHub) -> Starlette:
             with contextlib.suppress(asyncio.CancelledError):
                 await task
 
-    return Starlette(routes=[Route("/", index), Route("/api/state", state),
-                             WebSocketRoute("/ws", hub.serve_socket),
-                             Mount("/static", StaticFiles(directory=STATIC), name="static")],
-                     lifespan=lifespan)
+    app = Starlette(routes=[Route("/", index), Route("/api/state", state),
+                            WebSocketRoute("/ws", hub.serve_socket),
+                            Mount("/static", StaticFiles(directory=STATIC), name="static")],
+                    lifespan=lifespan)
+    return HostCheck(app, hosts)
 
 
 def serve(hub: DashboardHub, host: str = "127.0.0.1", port: int = 8050, *,
@@ -316,8 +424,11 @@ def serve(hub: DashboardHub, host: str = "127.0.0.1", port: int = 8050, *,
     listens. Binds to loopback unless `allow_remote`."""
     if not allow_remote:
         check_loopback([f"tcp/{host}:{port}"], "dashboard")
-    server = uvicorn.Server(uvicorn.Config(create_app(hub), host=host, port=port,
-                                           log_level="warning", ws="websockets"))
+    hosts = tuple(dict.fromkeys((*LOOPBACK_NAMES, host_name(host))))
+    server = uvicorn.Server(uvicorn.Config(create_app(hub, hosts), host=host, port=port,
+                                           log_level="warning", ws="websockets",
+                                           ws_max_size=2 * MAX_MESSAGE_BYTES,
+                                           timeout_keep_alive=5))
 
     async def run() -> None:
         task = asyncio.create_task(server.serve())

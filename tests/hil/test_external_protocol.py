@@ -37,6 +37,7 @@ BODIES = [
     SetParams.of({"kp": 2.5, "K": np.arange(6.0).reshape(2, 3), "mode": "servo",
                   "on": True, "n": np.int64(3)}, "tok"),
     StreamRequest(("voltage", "error"), 125.0), StreamRequest((), 1.0),
+    ListParams(("kp",), "tok"), GetStatus("tok"), StreamRequest(("voltage",), 50.0, "tok"),
     Ack(7, ReplyStatus.OK, 1234, "applied", (("kp", 3), ("K", 1))),
     Ack(2**64 - 1, ReplyStatus.UNAUTHORIZED, -1, "no token"),
     ParamList(3, (ParamInfo("kp", "float", (), 0.85, 2, (0.0, 20.0), "V/rad", "P gain"),
@@ -109,8 +110,10 @@ def test_every_truncation_is_a_message_error(body):
             decode_body(External(ext.op, ext.data[:n]))
         except MessageError:
             continue
-        # a shorter payload can only be valid if it is a complete, different message
-        assert n == 0 and isinstance(body, GetStatus)
+        # a shorter payload can only be valid if it is a complete, different message: a
+        # read without its optional token
+        assert getattr(body, "token", "") and not isinstance(body, SetParams | RunCommand)
+        assert n == len(ext.data) - 1 - len(body.token.encode())
 
 
 def test_a_nan_in_a_crafted_write_is_a_value_error():
@@ -128,3 +131,18 @@ def test_random_payloads_raise_only_message_errors(op, data):
         decode_body(External(op, data))
     except MessageError:
         pass
+
+
+@pytest.mark.parametrize("raw", [b"SECRET\x01tok", b"SECRET\xfftok", b"SECRET\x7ftok"])
+def test_a_malformed_token_is_refused_without_its_text(raw):
+    # issue 14: the error goes into replies and logs, so it must not show what was sent
+    for op, data in ((ExtOp.COMMAND, struct.pack("<BB", CommandCode.STOP, len(raw)) + raw),
+                     (ExtOp.SET_PARAMS, struct.pack("<B", len(raw)) + raw + b"\x00\x00"),
+                     (ExtOp.GET_STATUS, struct.pack("<B", len(raw)) + raw)):
+        with pytest.raises(MessageError, match="token") as e:
+            decode_body(External(op, data))
+        assert "SECRET" not in str(e.value) and "tok" not in str(e.value).replace("token", "")
+    if b"\xff" not in raw:  # the others are valid UTF-8 with a control character
+        with pytest.raises(MessageError) as e:
+            RunCommand(CommandCode.STOP, raw.decode())
+        assert "SECRET" not in str(e.value)

@@ -20,10 +20,11 @@ requires_chromium = pytest.mark.skipif(
 
 
 def dashboard(endpoint: str, token: str, *args: str) -> ReadyProcess:
-    """`brahma dashboard --connect endpoint --token token ARGS` on a free port; its ready line
-    has the page's "url"."""
+    """`brahma dashboard --connect endpoint ARGS` on a free port, the token in its environment
+    (as the launcher passes it: never on a command line); its ready line has the page's "url"."""
     return ReadyProcess([sys.executable, "-m", "brahma.host.cli", "dashboard", "--connect",
-                         endpoint, "--token", token, "--port", str(free_local_port()), *args])
+                         endpoint, "--port", str(free_local_port()), *args],
+                        env=dict(os.environ, BRAHMA_TOKEN=token))
 
 
 @contextmanager

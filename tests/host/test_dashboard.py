@@ -19,7 +19,20 @@ from helpers.demo_target import motor_model
 from brahma.control.linear_model import save_linear_model
 from brahma.errors import ConfigError
 from brahma.host.client import ExternalModeClient
-from brahma.host.dashboard import DashboardHub, Scope, create_app
+from brahma.host.dashboard import (
+    LOOPBACK_NAMES,
+    MAX_DEPTH,
+    MAX_MESSAGE_BYTES,
+    DashboardHub,
+    PageMessageError,
+    Scope,
+    check_host,
+    create_app,
+    host_name,
+    parse_message,
+)
+
+HOSTS = (*LOOPBACK_NAMES, "testserver")  # the test client's base URL is http://testserver
 
 
 @pytest.fixture
@@ -28,7 +41,7 @@ def dashboard(fresh, target, tmp_path):
     client = ExternalModeClient.connect(target.endpoint, token=target.token)
     hub = DashboardHub(client, token=target.token, model=tmp_path / "motor.npz",
                        update_hz=20, sample_hz=50)
-    with TestClient(create_app(hub)) as http:
+    with TestClient(create_app(hub, HOSTS)) as http:
         yield http, hub
     client.close()
 
@@ -107,7 +120,7 @@ def test_changes_need_the_token_on_every_message(dashboard, fresh, target):
         ws.send_json({"op": "eigs", "id": 6, "eigs": "-9,-10", "token": target.token})
         assert not receive_until(ws, "reply")["ok"]
         ws.send_text("not json")
-        assert receive_until(ws, "reply")["text"] == "not JSON"
+        assert receive_until(ws, "reply")["text"].startswith("not JSON")
     assert fresh.get("kp") == 3.0
 
 
@@ -115,7 +128,7 @@ def test_a_dashboard_without_a_token_is_read_only(fresh, target):
     client = ExternalModeClient.connect(target.endpoint, token=target.token)
     try:
         hub = DashboardHub(client, token=None)
-        with TestClient(create_app(hub)) as http, http.websocket_connect("/ws") as ws:
+        with TestClient(create_app(hub, HOSTS)) as http, http.websocket_connect("/ws") as ws:
             assert ws.receive_json()["writable"] is False
             ws.send_json({"op": "command", "id": 1, "command": "stop", "token": target.token})
             r = receive_until(ws, "reply")
@@ -141,3 +154,92 @@ def test_scope_option_syntax():
     for bad in ("nosignals", ":u", "a:b:c:d"):
         with pytest.raises(ConfigError, match="TITLE:SIGNAL"):
             Scope.parse(bad)
+
+
+def test_a_rebound_host_name_gets_neither_the_page_nor_the_socket(dashboard):
+    # DNS rebinding: the attacker's name resolves to 127.0.0.1, so the browser sends its Host
+    # and a matching Origin; only the dashboard's own names are served
+    http, _ = dashboard
+    evil = {"host": "evil.example:8050"}
+    for path in ("/", "/api/state", "/static/dashboard.js"):
+        r = http.get(path, headers=evil)
+        assert r.status_code == 421 and "Host header" in r.text, path
+    with pytest.raises(WebSocketDisconnect) as e, http.websocket_connect(
+            "/ws", headers={**evil, "origin": "http://evil.example:8050"}) as ws:
+        ws.receive_json()
+    assert e.value.code == 1008
+    assert http.get("/api/state", headers={"host": "127.0.0.1:8050"}).status_code == 200
+
+
+@pytest.mark.parametrize(("host", "origin", "ok"), [
+    ("127.0.0.1:8050", None, True), ("localhost:8050", "http://localhost:8050", True),
+    ("[::1]:8050", "http://[::1]:8050", True), ("LOCALHOST:1", None, True),
+    ("evil.example:8050", "http://evil.example:8050", False), (None, None, False),
+    ("127.0.0.1.evil.example", None, False), ("127.0.0.1:8050", "http://evil.example", False),
+    ("127.0.0.1:8050", "http://127.0.0.1:9999", False)])
+def test_check_host(host, origin, ok):
+    assert (check_host(host, origin, set(LOOPBACK_NAMES), websocket=True) == "") is ok
+    assert host_name("[::1]:80") == "::1" and host_name("Example.ORG") == "example.org"
+
+
+def test_nested_or_oversized_page_messages_are_refused_with_a_reason(dashboard):
+    http, _ = dashboard
+    deep = "[" * 100_000 + "]" * 100_000  # json.loads: RecursionError (issue 14)
+    big = '{"op": "select", "signals": ["' + "x" * MAX_MESSAGE_BYTES + '"]}'
+    with http.websocket_connect("/ws") as ws:
+        ws.receive_json()
+        for text, why in ((deep, "nested deeper"), (big, "bytes refused"),
+                          ('{"a": ' * (MAX_DEPTH + 1) + "1" + "}" * (MAX_DEPTH + 1),
+                           "nested deeper"), ("[1, 2]", "JSON object")):
+            ws.send_text(text)
+            assert why in receive_until(ws, "reply")["text"]
+        ws.send_json({"op": "nope", "id": 5})  # the socket still serves
+        assert receive_until(ws, "reply")["text"] == "unknown op 'nope'"
+
+
+def test_parse_message_counts_brackets_outside_strings_only():
+    assert parse_message('{"v": "[[[[[[[[[[[[[[[[[[[[[[[[["}') == {"v": "[" * 25}
+    assert parse_message(r'{"v": "a\\"}')["v"] == "a\\"  # an escaped backslash ends it
+    assert parse_message('{"K": [[1, 2], [3, 4]]}')["K"] == [[1, 2], [3, 4]]
+    with pytest.raises(PageMessageError, match="nested"):
+        parse_message(r'{"v": "\"[", "w": ' + "[" * 20 + "]" * 20 + "}")  # escaped quote
+
+
+class _StandInClient:
+    token = ""
+
+    def signals(self):
+        return []
+
+    def params(self):
+        return []
+
+
+class _Page:
+    def __init__(self, stuck):
+        self.stuck, self.got, self.closed = stuck, [], False
+
+    async def send_text(self, text):
+        if self.stuck:  # a page that does not read: its socket's buffers are full
+            import asyncio
+
+            await asyncio.Event().wait()
+        self.got.append(text)
+
+    async def close(self, code=1000):
+        self.closed = True
+
+
+def test_a_page_that_does_not_read_is_dropped_and_the_others_still_get_frames(monkeypatch):
+    import asyncio
+
+    import brahma.host.dashboard as dash
+
+    monkeypatch.setattr(dash, "SEND_TIMEOUT_S", 0.2)
+    hub = DashboardHub(_StandInClient(), token=None)
+    good, stuck = _Page(False), _Page(True)
+    hub._sockets = {1: good, 2: stuck}
+    asyncio.run(hub.broadcast({"type": "data"}))
+    asyncio.run(hub.broadcast({"type": "data"}))
+    assert len(good.got) == 2 and stuck.got == [] and stuck.closed
+    assert list(hub._sockets) == [1]

@@ -6,12 +6,12 @@ the link header (sender, per-topic seq, tick, stamp, CRC) and then `op` (u8) and
 little-endian, laid out below. A reply names the request it answers by the request's `seq`.
 
     host -> target                            target -> host
-    LIST_PARAMS   names (none = all)          PARAM_LIST   acked_seq, ParamInfo...
-    LIST_SIGNALS  names (none = all)          SIGNAL_LIST  acked_seq, SignalInfo...
-    GET_STATUS    -                           RUN_REPORT   acked_seq, state, tick, timing...
+    LIST_PARAMS   names (none = all)[, token] PARAM_LIST   acked_seq, ParamInfo...
+    LIST_SIGNALS  names (none = all)[, token] SIGNAL_LIST  acked_seq, SignalInfo...
+    GET_STATUS    [token]                     RUN_REPORT   acked_seq, state, tick, timing...
     COMMAND       token, START/STOP/RESET/ESTOP   ACK      acked_seq, status, tick, text,
     SET_PARAMS    token, (name, value)...                  (name, version)...
-    STREAM        sample_hz, names            ACK
+    STREAM        sample_hz, names[, token]   ACK
                                               SIGNAL_FRAME frame number, SignalBlock... (pushed)
                                               RUN_REPORT   (pushed on the stream, acked_seq 0)
 
@@ -19,11 +19,14 @@ Field encodings: str8/str16 = u8/u16 byte length + UTF-8; a value = u32 length +
 `schema.ParamWrite` (name, dtype, ndim, u32 dims, data), so values are checked by the link
 schema's own rules (supported dtypes, finite floats, shape vs data length). `decode_body` raises
 only `MessageError`; `reason` NON_FINITE/OUT_OF_RANGE mark a bad value, others a bad request.
+A read's token is optional (a str8 after its fields): a valid one puts the read in the server's
+authenticated lane. A token's text never appears in an error (replies and logs show errors).
 """
 
 from __future__ import annotations
 
 import enum
+import hmac
 import math
 import struct
 from collections.abc import Iterable, Mapping
@@ -148,7 +151,39 @@ def _i64(v: Any, what: str) -> int:
 
 
 def _token(token: Any) -> str:
-    return _text("" if token is None else token, MAX_TOKEN_BYTES, "token")
+    """A token as given (None: ""); a bad one is refused without its text in the error, which
+    goes into replies and logs (issue 14: a malformed token is never echoed)."""
+    token = "" if token is None else token
+    if not isinstance(token, str):
+        raise MessageError(Reason.BAD_PAYLOAD, f"token must be a str, got {type(token).__name__}")
+    n = len(token.encode("utf-8", "surrogatepass"))
+    if n > MAX_TOKEN_BYTES:
+        raise MessageError(Reason.BAD_PAYLOAD, f"token is {n} bytes, at most {MAX_TOKEN_BYTES}")
+    if any(c < " " or c == "\x7f" or 0xD800 <= ord(c) <= 0xDFFF for c in token):
+        raise MessageError(Reason.BAD_PAYLOAD, "token has control characters (not shown)")
+    return token
+
+
+def _read_token(r: _Reader) -> str:
+    """The token of a request: invalid UTF-8 is refused without showing the bytes."""
+    raw = r.take(r.one("B", "token length"), "token")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise MessageError(Reason.BAD_PAYLOAD, "token is not UTF-8 (not shown)") from None
+
+
+def _pack_optional_token(token: str) -> bytes:
+    """A read's token field: none without a token (the request as older clients send it)."""
+    return _pack_string("B", token) if token else b""
+
+
+def _read_optional_token(r: _Reader) -> str:
+    """A read's token, if it carries one (after its other fields; older clients send none).
+    An empty one is never sent: its length byte is a byte after the last field."""
+    if r.pos < len(r.buf) and r.buf[r.pos] == 0:
+        r.end()
+    return _read_token(r) if r.pos < len(r.buf) else ""
 
 
 def _pack_items(head: int, items: tuple[Any, ...]) -> bytes:
@@ -183,16 +218,19 @@ class _NamedQuery:
     """A request whose payload is a list of names; `names` () = all."""
 
     names: tuple[str, ...] = ()
+    token: str = ""  # optional: a valid one puts the read in the authenticated lane
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "names", _names(self.names))
+        object.__setattr__(self, "token", _token(self.token))
 
     def pack(self) -> bytes:
-        return _pack_names(self.names)
+        return _pack_names(self.names) + _pack_optional_token(self.token)
 
     @classmethod
     def unpack(cls, r: _Reader) -> Self:
-        return cls(_read_names(r))
+        names = _read_names(r)
+        return cls(names, _read_optional_token(r))
 
 
 @dataclass(frozen=True, slots=True)
@@ -214,13 +252,17 @@ class GetStatus:
     """Ask for a RUN_REPORT: run state, tick, task timing, server counters."""
 
     OP: ClassVar[ExtOp] = ExtOp.GET_STATUS
+    token: str = ""  # optional, as for the listings
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "token", _token(self.token))
 
     def pack(self) -> bytes:
-        return b""
+        return _pack_optional_token(self.token)
 
     @classmethod
     def unpack(cls, r: _Reader) -> GetStatus:
-        return cls()
+        return cls(_read_optional_token(r))
 
 
 @dataclass(frozen=True, slots=True)
@@ -240,7 +282,7 @@ class RunCommand:
 
     @classmethod
     def unpack(cls, r: _Reader) -> RunCommand:
-        return cls(r.one("B", "command"), r.string("B", "token"))
+        return cls(r.one("B", "command"), _read_token(r))
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -252,12 +294,12 @@ class SetParams:
     token: str = ""
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "token", _token(self.token))  # first: never echoed
         writes = tuple(self.writes)
         if not writes or not all(isinstance(w, ParamWrite) for w in writes):
             raise MessageError(Reason.BAD_PAYLOAD, "SET_PARAMS needs at least one ParamWrite")
         _names([w.name for w in writes], "parameter names")
         object.__setattr__(self, "writes", writes)
-        object.__setattr__(self, "token", _token(self.token))
 
     @classmethod
     def of(cls, values: Mapping[str, Any], token: str | None = None) -> SetParams:
@@ -277,7 +319,7 @@ class SetParams:
 
     @classmethod
     def unpack(cls, r: _Reader) -> SetParams:
-        token = r.string("B", "token")
+        token = _read_token(r)
         return cls(tuple(_read_value(r) for _ in range(r.one("H", "write count"))), token)
 
 
@@ -289,6 +331,7 @@ class StreamRequest:
     OP: ClassVar[ExtOp] = ExtOp.STREAM
     names: tuple[str, ...]
     sample_hz: float = 50.0
+    token: str = ""  # optional: a valid one may take a slot reserved for token holders
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "names", _names(self.names, "signal names"))
@@ -296,14 +339,17 @@ class StreamRequest:
         if not (math.isfinite(hz) and hz > 0):
             raise MessageError(Reason.OUT_OF_RANGE, f"sample_hz must be > 0, got {hz}")
         object.__setattr__(self, "sample_hz", hz)
+        object.__setattr__(self, "token", _token(self.token))
 
     def pack(self) -> bytes:
-        return struct.pack("<d", self.sample_hz) + _pack_names(self.names)
+        return (struct.pack("<d", self.sample_hz) + _pack_names(self.names)
+                + _pack_optional_token(self.token))
 
     @classmethod
     def unpack(cls, r: _Reader) -> StreamRequest:
         hz = r.one("d", "sample_hz")
-        return cls(_read_names(r), hz)
+        names = _read_names(r)
+        return cls(names, hz, _read_optional_token(r))
 
 
 # --------------------------------------------------------------------------- replies
@@ -637,6 +683,28 @@ EXT_BODIES: Mapping[ExtOp, type[ExtBody]] = MappingProxyType({
                       Ack, ParamList, SignalList, RunReport, SignalFrame)})
 REQUESTS = (ListParams, ListSignals, GetStatus, RunCommand, SetParams, StreamRequest)
 VALUE_REASONS = (Reason.NON_FINITE, Reason.OUT_OF_RANGE)
+
+
+def carries_token(ext: External, field: bytes) -> bool:
+    """Whether the request in `ext` carries the token whose packed field (str8: length byte,
+    then the bytes) is `field`, where its op puts it, compared in constant time without
+    decoding the rest: so an unauthenticated request can be refused or budgeted before any
+    parsing of its payload."""
+    data, n = ext.data, len(field)
+    if ext.op == ExtOp.COMMAND:
+        part = data[1:1 + n]
+    elif ext.op == ExtOp.SET_PARAMS:
+        part = data[:n]
+    elif ext.op in (ExtOp.LIST_PARAMS, ExtOp.LIST_SIGNALS, ExtOp.GET_STATUS, ExtOp.STREAM):
+        part = data[-n:] if len(data) >= n else b""
+    else:
+        return False
+    return hmac.compare_digest(part, field)
+
+
+def token_field(token: str) -> bytes:
+    """The packed token field (str8) that `carries_token` looks for."""
+    return _pack_string("B", _token(token))
 
 
 def encode_body(body: ExtBody) -> External:

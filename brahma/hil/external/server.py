@@ -18,8 +18,18 @@ logged (logger "brahma.hil.external.server") and passed to `on_reject`. Endpoint
 unless `allow_remote=True`. A malformed request is counted and, when its sender is known (the
 link header decoded), answered with BAD_REQUEST.
 
-Topics (under the link's rig): requests on `ext/request`; replies to node N on `ext/reply/N`;
-its stream on `ext/stream/N`.
+Abuse (issue 14; docs/external_mode.md "Abuse"): the token is checked as a request arrives,
+before any queue. Requests with a valid token (any request may carry one) go to the
+authenticated lane, served first and never budgeted; the others (reads, refusals, malformed
+requests) cost their claimed sender's `Budget` and a shared one: beyond it they are dropped
+unanswered (counter "throttled"), so a flood cannot fill the queue, and its log lines are
+limited (`LogLimiter`). E-stop has its own topic and subscriber (its own thread), never behind
+a queue or a flood of requests. Of `max_streams` stream slots, `reserved_streams` are for token
+holders only, an unauthenticated request cannot replace or stop a token holder's stream, and a
+stream without the token gets at most OPEN_STREAM_MAX_HZ samples/s per signal.
+
+Topics (under the link's rig): requests on `ext/request`, E-stop on `ext/estop`; replies to node
+N on `ext/reply/N` (an E-stop's on `ext/reply/N/estop`); its stream on `ext/stream/N`.
 """
 
 from __future__ import annotations
@@ -28,9 +38,9 @@ import hmac
 import ipaddress
 import logging
 import math
-import queue
 import threading
 import time
+from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Protocol, runtime_checkable
@@ -38,11 +48,14 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from brahma.errors import BrahmaError, ConfigError
+from brahma.hil.external.budget import Budget, LogLimiter
 from brahma.hil.external.defaults import DEFAULT_PORT
+from brahma.hil.external.listener import ListenerConfig
 from brahma.hil.external.protocol import (
     VALUE_REASONS,
     Ack,
     ExtBody,
+    ExtOp,
     GetStatus,
     ListParams,
     ListSignals,
@@ -57,8 +70,10 @@ from brahma.hil.external.protocol import (
     SignalInfo,
     SignalList,
     StreamRequest,
+    carries_token,
     decode_body,
     encode_body,
+    token_field,
 )
 from brahma.rates import BASE_RATE_HZ
 from brahma.rt.params import ParameterError, ParamServer
@@ -77,11 +92,18 @@ from brahma.wire.schema import (
 log = logging.getLogger("brahma.hil.external.server")
 
 REQUEST_TOPIC = "ext/request"
+ESTOP_TOPIC = "ext/estop"
 SERVER_NODE = 0
+LOG_LINES_PER_WINDOW = 64  # refusal and malformed-request lines per 10 s; the rest summed
+OPEN_STREAM_MAX_HZ = 100.0  # samples/s per signal of a stream asked for without the token
 
 
 def reply_topic(node_id: int) -> str:
     return f"ext/reply/{node_id}"
+
+
+def estop_reply_topic(node_id: int) -> str:
+    return f"ext/reply/{node_id}/estop"
 
 
 def stream_topic(node_id: int) -> str:
@@ -134,6 +156,35 @@ class _Stream:
     frame: int = 0
     created_s: float = field(default_factory=time.monotonic)
     unmatched_since: float | None = None
+    authed: bool = False  # asked for with a valid token (a reserved slot; not displaced)
+
+
+class _Lanes:
+    """The request thread's two bounded queues: the authenticated lane is served first."""
+
+    def __init__(self, auth_size: int, open_size: int) -> None:
+        self._lanes: dict[bool, deque[tuple[Message, ExtBody, bool]]] = {
+            True: deque(), False: deque()}
+        self._sizes = {True: auth_size, False: open_size}
+        self._cond = threading.Condition()
+
+    def put(self, item: tuple[Message, ExtBody, bool]) -> bool:
+        """Queue `item` (msg, body, authenticated) in its lane; False if that lane is full."""
+        lane = self._lanes[item[2]]
+        with self._cond:
+            if len(lane) >= self._sizes[item[2]]:
+                return False
+            lane.append(item)
+            self._cond.notify()
+        return True
+
+    def get(self, timeout_s: float) -> tuple[Message, ExtBody, bool] | None:
+        with self._cond:
+            self._cond.wait_for(lambda: self._lanes[True] or self._lanes[False], timeout_s)
+            for authed in (True, False):
+                if self._lanes[authed]:
+                    return self._lanes[authed].popleft()
+        return None
 
 
 def _ticking(report: RunReport) -> bool:
@@ -173,7 +224,8 @@ class ExternalModeServer:
                  report_hz: float = 5.0, base_rate_hz: float = BASE_RATE_HZ, rig: str = "default",
                  node_id: int = SERVER_NODE, signal_rates: Mapping[str, float] | None = None,
                  allow_remote: bool = False,
-                 apply_timeout_s: float = 1.0, max_streams: int = 8,
+                 apply_timeout_s: float = 1.0, max_streams: int = 8, reserved_streams: int = 4,
+                 budget: Budget | None = None,
                  on_reject: Callable[[RejectRecord], None] | None = None) -> None:
         if not isinstance(token, str) or not token:
             raise ConfigError("External Mode needs a non-empty token for writes and E-stop")
@@ -181,6 +233,9 @@ class ExternalModeServer:
                         ("base_rate_hz", base_rate_hz), ("apply_timeout_s", apply_timeout_s)):
             if not (math.isfinite(v) and v > 0):
                 raise ConfigError(f"{name} must be > 0, got {v}")
+        if not 0 <= reserved_streams <= max_streams:
+            raise ConfigError(f"reserved_streams must be 0..max_streams ({max_streams}), got "
+                              f"{reserved_streams}")
         if isinstance(link_or_endpoints, Link):
             self._link, self._own_link = link_or_endpoints, False
             endpoints: Sequence[str] = link_or_endpoints.config.listen
@@ -197,22 +252,29 @@ class ExternalModeServer:
         self._rig, self._node_id = rig, node_id
         self.params, self.taps, self.control = params, taps, control
         self._token = token.encode()
+        try:
+            self._token_field = token_field(token)  # as a request carries it
+        except MessageError as e:
+            raise ConfigError(f"External Mode token: {e}") from None
         self.stream_hz, self.report_hz = float(stream_hz), float(report_hz)
         self.base_rate_hz = float(base_rate_hz)
         self._rates = dict(signal_rates or {})
         self.apply_timeout_s = apply_timeout_s
-        self.max_streams = max_streams
+        self.max_streams, self.reserved_streams = max_streams, reserved_streams
         self._on_reject = on_reject
-        self._queue: queue.Queue[tuple[Message, ExtBody]] = queue.Queue(maxsize=256)
+        self.budget = budget or Budget()
+        self._limiter = LogLimiter(log, LOG_LINES_PER_WINDOW)
+        self._lanes = _Lanes(auth_size=256, open_size=64)
         self._streams: dict[int, _Stream] = {}
         self._lock = threading.Lock()
         self._counts = dict.fromkeys((
             "requests", "writes_applied", "writes_queued", "writes_rejected", "commands",
-            "commands_refused", "auth_rejected", "malformed", "busy", "stream_frames",
-            "stream_lost", "errors"), 0)
+            "commands_refused", "auth_rejected", "malformed", "busy", "throttled",
+            "stream_frames", "stream_lost", "errors"), 0)
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
         self._inbox = None
+        self._estop_inbox = None
         self._link_errors_logged = 0
         self.last_request_s = time.monotonic()
 
@@ -227,9 +289,12 @@ class ExternalModeServer:
         if self._threads:
             raise BrahmaError("the External Mode server is already started")
         if self._link is None:
-            self._link = Link.open(self._node_id, rig=self._rig, listen=self._endpoints)
+            self._link = Link(ListenerConfig(self._node_id, self._rig, self._endpoints))
         self._inbox = self._link.subscribe(REQUEST_TOPIC, callback=self._on_message,
                                            queue_size=1)
+        # its own subscriber, so its own Zenoh callback thread: never behind a request flood
+        self._estop_inbox = self._link.subscribe(ESTOP_TOPIC, callback=self._on_estop,
+                                                 queue_size=1)
         self._threads = [NamedThread(target=self._serve, name="ext:requests", daemon=True),
                          NamedThread(target=self._stream_loop, name="ext:stream",
                                           daemon=True)]
@@ -257,56 +322,132 @@ class ExternalModeServer:
         messages (including those the link could not decode), stream frames, ..."""
         with self._lock:
             out = dict(self._counts)
-        if self._inbox is not None:
-            out["malformed"] += sum(self._inbox.errors.values())
+        for inbox in (self._inbox, self._estop_inbox):
+            if inbox is not None:
+                out["malformed"] += sum(inbox.errors.values())
         return out
 
     def _bump(self, name: str, n: int = 1) -> None:
         with self._lock:
             self._counts[name] += n
 
-    # ---- receiving (Zenoh's thread: decode, E-stop at once, queue the rest)
+    # ---- receiving (Zenoh's threads: decode, check the token, E-stop at once, queue the rest)
     def _on_message(self, msg: Message) -> None:
         self.last_request_s = time.monotonic()
         self._bump("requests")
-        if not isinstance(msg.body, External):
-            self._malformed(msg, f"expected an EXTERNAL message, got {msg.kind.name}")
+        topic = reply_topic(msg.node_id)
+        # the token first, from its place in the payload: refused or budgeted before parsing
+        ext = msg.body if isinstance(msg.body, External) else None
+        authed = ext is not None and carries_token(ext, self._token_field)
+        if not authed and ext is not None and ext.op in (ExtOp.COMMAND, ExtOp.SET_PARAMS):
+            self._refuse(msg, ext, topic)
             return
-        try:
-            body = decode_body(msg.body)
-        except MessageError as e:
-            status = (ReplyStatus.BAD_VALUE if e.reason in VALUE_REASONS
-                      else ReplyStatus.BAD_REQUEST)
-            self._malformed(msg, str(e), status)
+        if not authed and not self._within_budget(msg, "request"):
             return
-        if not isinstance(body, ListParams | ListSignals | GetStatus | RunCommand | SetParams
-                          | StreamRequest):
-            self._malformed(msg, f"{type(body).__name__} is not a request")
+        body = self._decode(msg, topic, budgeted=not authed)
+        if body is None:
             return
+        if authed and not self._token_ok(getattr(body, "token", "")):
+            # the token's bytes ended the payload but were a name: an open read after all
+            authed = False
+            if not self._within_budget(msg, "request"):
+                return
         if isinstance(body, RunCommand) and body.command == CommandCode.ESTOP:
-            self._handle(msg, body)  # never behind a queue
+            self._handle(msg, body, authed)  # never behind a queue
             return
-        try:
-            self._queue.put_nowait((msg, body))
-        except queue.Full:
+        if not self._lanes.put((msg, body, authed)):
             self._bump("busy")
             self._reply(msg, Ack(msg.seq, ReplyStatus.ERROR, text="server busy: request queue "
                                  "full, try again"))
 
-    def _malformed(self, msg: Message, why: str,
-                   status: ReplyStatus = ReplyStatus.BAD_REQUEST) -> None:
-        self._bump("malformed")
-        log.warning("malformed External Mode request from node %d: %s", msg.node_id, why)
-        self._reply(msg, Ack(msg.seq, status, text=why[:2000]))
+    def _on_estop(self, msg: Message) -> None:
+        """ext/estop: an E-stop with the token, answered on the sender's E-stop reply topic."""
+        self._bump("requests")
+        topic = estop_reply_topic(msg.node_id)
+        ext = msg.body if isinstance(msg.body, External) else None
+        only = f"{ESTOP_TOPIC} takes an ESTOP command with the token only"
+        if ext is None or ext.op != ExtOp.COMMAND:  # not parsed: not what this topic is for
+            if self._within_budget(msg, "request"):
+                self._malformed(msg, only, topic=topic, charge=False)
+            return
+        if not carries_token(ext, self._token_field):
+            self._refuse(msg, ext, topic)
+            return
+        body = self._decode(msg, topic, budgeted=False)
+        if body is None:
+            return
+        if isinstance(body, RunCommand) and body.command == CommandCode.ESTOP:
+            self._handle(msg, body, True, topic)
+        else:
+            self._malformed(msg, f"{only}, got {body.command.name}"
+                            if isinstance(body, RunCommand) else only, topic=topic)
 
-    def _reply(self, msg: Message, body: ExtBody) -> None:
+    def _decode(self, msg: Message, topic: str, budgeted: bool) -> ExtBody | None:
+        """The request in `msg`, or None (counted and answered: `budgeted`, its sender's
+        budget was charged already; else it is charged for the answer)."""
+        why, status = "", ReplyStatus.BAD_REQUEST
+        body = None
+        if not isinstance(msg.body, External):
+            why = f"expected an EXTERNAL message, got {msg.kind.name}"
+        else:
+            try:
+                body = decode_body(msg.body)
+            except MessageError as e:
+                why = str(e)
+                if e.reason in VALUE_REASONS:
+                    status = ReplyStatus.BAD_VALUE
+        if body is not None and not isinstance(body, ListParams | ListSignals | GetStatus
+                                               | RunCommand | SetParams | StreamRequest):
+            why = f"{type(body).__name__} is not a request"
+        if why:
+            self._malformed(msg, why, status, topic, charge=not budgeted)
+            return None
+        return body
+
+    def _token_ok(self, token: str) -> bool:
+        return bool(token) and hmac.compare_digest(token.encode(), self._token)
+
+    def _within_budget(self, msg: Message, what: str) -> bool:
+        """Whether an unauthenticated `what` from msg's sender is within its budget (else
+        counted and dropped unanswered)."""
+        if self.budget.take(msg.node_id):
+            return True
+        self._bump("throttled")
+        self._limiter.warning("External Mode: %s from node %d over its budget: dropped", what,
+                              msg.node_id)
+        return False
+
+    def _refuse(self, msg: Message, ext: External, topic: str) -> None:
+        """A write or command without the valid token: refused unparsed (its payload is not
+        read beyond the token's length byte and the command code)."""
+        data = ext.data
+        if ext.op == ExtOp.COMMAND:
+            code = data[0] if data else -1
+            known = code in CommandCode._value2member_map_
+            what = "command " + (CommandCode(code).name if known else f"code {code}")
+            empty = len(data) < 2 or data[1] == 0
+        else:
+            what, empty = "parameter write", not data or data[0] == 0
+        self._reject(msg, what, "no token" if empty else "wrong token")
+        if self._within_budget(msg, "refused " + what.split(" ", 1)[0]):
+            self._reply(msg, self._unauthorized(msg), topic)
+
+    def _malformed(self, msg: Message, why: str, status: ReplyStatus = ReplyStatus.BAD_REQUEST,
+                   topic: str | None = None, charge: bool = True) -> None:
+        self._bump("malformed")
+        self._limiter.warning("malformed External Mode request from node %d: %s", msg.node_id,
+                              why[:500])
+        if not charge or self._within_budget(msg, "malformed request"):
+            self._reply(msg, Ack(msg.seq, status, text=why[:2000]), topic)
+
+    def _reply(self, msg: Message, body: ExtBody, topic: str | None = None) -> None:
+        topic = topic or reply_topic(msg.node_id)
         try:
-            self.link.publish(reply_topic(msg.node_id), encode_body(body),
-                              tick=getattr(body, "tick", -1))
+            self.link.publish(topic, encode_body(body), tick=getattr(body, "tick", -1))
         except MessageError as e:  # e.g. a listing larger than a message
             self._bump("errors")
             fallback = Ack(msg.seq, ReplyStatus.ERROR, text=f"reply not sent: {e}")
-            self.link.publish(reply_topic(msg.node_id), encode_body(fallback), tick=-1)
+            self.link.publish(topic, encode_body(fallback), tick=-1)
         except Exception as e:
             self._bump("errors")
             log.error("cannot reply to node %d: %s", msg.node_id, e)
@@ -320,41 +461,43 @@ class ExternalModeServer:
     # ---- serving (the request thread)
     def _serve(self) -> None:
         while not self._stop.is_set():
-            try:
-                msg, body = self._queue.get(timeout=0.1)
-            except queue.Empty:
-                continue
-            self._handle(msg, body)
+            item = self._lanes.get(0.1)
+            if item is not None:
+                self._handle(*item)
 
-    def _handle(self, msg: Message, body: ExtBody) -> None:
+    def _handle(self, msg: Message, body: ExtBody, authed: bool,
+                topic: str | None = None) -> None:
         try:
-            reply = self._answer(msg, body)
+            reply = self._answer(msg, body, authed)
         except Exception as e:  # a server bug must not kill the server
             self._bump("errors")
             log.exception("External Mode request %s failed", type(body).__name__)
             reply = Ack(msg.seq, ReplyStatus.ERROR, text=f"{type(e).__name__}: {e}"[:2000])
-        self._reply(msg, reply)
+        self._reply(msg, reply, topic)
 
     def _authorized(self, msg: Message, token: str, what: str) -> bool:
         if hmac.compare_digest(token.encode(), self._token):
             return True
-        rec = RejectRecord(msg.node_id, what, "no token" if not token else "wrong token",
-                           time.monotonic())
+        self._reject(msg, what, "no token" if not token else "wrong token")
+        return False
+
+    def _reject(self, msg: Message, what: str, reason: str) -> None:
+        """Count, log (within the log's limit) and report one refused attempt."""
+        rec = RejectRecord(msg.node_id, what, reason, time.monotonic())
         self._bump("auth_rejected")
-        log.warning("External Mode: %s from node %d rejected (%s)", what, rec.node_id,
-                    rec.reason)
+        self._limiter.warning("External Mode: %s from node %d rejected (%s)", what[:200],
+                              rec.node_id, rec.reason)
         if self._on_reject is not None:
             try:
                 self._on_reject(rec)
             except Exception:
                 log.exception("on_reject callback failed")
-        return False
 
     def _unauthorized(self, msg: Message) -> Ack:
         return Ack(msg.seq, ReplyStatus.UNAUTHORIZED, text="a valid token is required for "
                    "this request (writes, commands and E-stop)")
 
-    def _answer(self, msg: Message, body: ExtBody) -> ExtBody:
+    def _answer(self, msg: Message, body: ExtBody, authed: bool) -> ExtBody:
         if isinstance(body, SetParams):
             if not self._authorized(msg, body.token, "parameter write " +
                                     ", ".join(w.name for w in body.writes)):
@@ -369,7 +512,7 @@ class ExternalModeServer:
         if isinstance(body, ListSignals):
             return self._list_signals(msg, body)
         if isinstance(body, StreamRequest):
-            return self._subscribe(msg, body)
+            return self._subscribe(msg, body, authed)
         return replace(self.control.status(), acked_seq=msg.seq, counters=tuple(
             self.counters().items()))
 
@@ -474,7 +617,12 @@ class ExternalModeServer:
             return 0.0
         return self.base_rate_hz / float(r.ticks[1] - r.ticks[0])
 
-    def _subscribe(self, msg: Message, body: StreamRequest) -> Ack:
+    def _subscribe(self, msg: Message, body: StreamRequest, authed: bool) -> Ack:
+        with self._lock:
+            mine = self._streams.get(msg.node_id)
+        if mine is not None and mine.authed and not authed:
+            return Ack(msg.seq, ReplyStatus.UNAUTHORIZED, text="this node's stream was asked "
+                       "for with the token: change or stop it with the token")
         if not body.names:
             with self._lock:
                 self._streams.pop(msg.node_id, None)
@@ -483,17 +631,38 @@ class ExternalModeServer:
         if bad is not None:
             return bad
         with self._lock:
-            if msg.node_id not in self._streams and len(self._streams) >= self.max_streams:
-                return Ack(msg.seq, ReplyStatus.REFUSED,
-                           text=f"at most {self.max_streams} streams at once")
-            stride = max(1, round(self.base_rate_hz / body.sample_hz))
+            refused = self._slot_refusal(msg.node_id, authed)
+            if refused:
+                return Ack(msg.seq, ReplyStatus.REFUSED, text=refused)
+            hz = body.sample_hz if authed else min(body.sample_hz, OPEN_STREAM_MAX_HZ)
+            stride = max(1, round(self.base_rate_hz / hz))
             self._streams[msg.node_id] = _Stream(
                 names=body.names, stride=stride,
                 cursors={n: self.taps[n].count for n in body.names},
                 last_bucket=dict.fromkeys(body.names, -(1 << 62)),
-                lost=dict.fromkeys(body.names, 0))
+                lost=dict.fromkeys(body.names, 0), authed=authed)
         return Ack(msg.seq, ReplyStatus.OK, tick=self._tick(),
                    text=f"streaming {len(body.names)} signal(s), one sample per {stride} ticks")
+
+    def _slot_refusal(self, node: int, authed: bool) -> str:
+        """Why `node` gets no new stream slot ('' if it does; under the lock). A token holder
+        takes an open stream's slot when every slot is taken."""
+        others = [(n, st) for n, st in self._streams.items() if n != node]
+        if len(others) < self.max_streams and (authed or sum(
+                not st.authed for _, st in others) < self.max_streams - self.reserved_streams):
+            return ""
+        open_ = [(st.created_s, n) for n, st in others if not st.authed]
+        if authed and open_:
+            dropped = min(open_)[1]
+            del self._streams[dropped]
+            log.warning("stream to node %d dropped for a token holder's (node %d)", dropped,
+                        node)
+            return ""
+        if authed:
+            return f"at most {self.max_streams} streams at once"
+        open_slots = self.max_streams - self.reserved_streams
+        return (f"every stream slot open without the token is taken ({open_slots} of "
+                f"{self.max_streams}; the others are for token holders)")
 
     # ---- streaming (the stream thread)
     def _stream_loop(self) -> None:
@@ -506,6 +675,7 @@ class ExternalModeServer:
             try:
                 self._stream_once(report=(n % report_every == 0))
                 self._log_link_errors()
+                self._limiter.flush()
             except Exception:
                 self._bump("errors")
                 log.exception("External Mode stream failed")

@@ -35,7 +35,8 @@ def add_connection_options(p: argparse.ArgumentParser) -> None:
                    help=f"target endpoint (default: env {CONNECT_ENV} or {default})")
     p.add_argument("--token", default=None,
                    help="token for writes and commands (default: env "
-                        f"{TOKEN_ENV})")
+                        f"{TOKEN_ENV}, the better way: a command line is visible to every "
+                        "local user)")
     p.add_argument("--rig", default="default", help="rig name of the link (default: default)")
     p.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for answers")
 
