@@ -119,7 +119,7 @@ def test_the_parsers_defaults_are_the_plans():
                  if n in found and f.default is not dataclasses.MISSING]
         assert len(names) >= 10, cls
         for name in names:
-            if name not in ("listen", "connect"):  # repeatable options: [] -> ()
+            if name not in ("listen", "connect", "link_senders"):  # repeatable: [] -> ()
                 assert found[name] == getattr(cls, name), (cls.KIND, name)
     found = _defaults(run_command.register)
     assert found["duration"] == LaunchOptions.duration_s

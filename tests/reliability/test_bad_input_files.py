@@ -158,7 +158,8 @@ def test_every_rig_value_of_a_wrong_kind_is_refused_naming_its_key(bad, record):
                 continue
             # accepted: only where the value is really valid
             assert (path[-1] in FREE_TEXT and isinstance(bad, str)) or (
-                path[-1] == "watchdog_periods" and bad == 10**9), (name, path, bad)
+                path[-1] in ("watchdog_periods", "speed_max_rad_s") and bad == 10**9), \
+                (name, path, bad)
             n += 1
     record("bad input", f"rig files: each value of the bundled rigs set to {bad!r}",
            expected="ConfigError naming the key (or valid)", detection="every refusal names "
@@ -168,7 +169,7 @@ def test_every_rig_value_of_a_wrong_kind_is_refused_naming_its_key(bad, record):
 
 def test_every_rig_key_removed_is_named_unless_optional():
     optional = {"description", "coupling", "watchdog_periods", "loss_threshold", "link",
-                "actuators"}
+                "actuators", "safety", "speed_max_rad_s"}
     for name, raw in RIGS.items():
         for path in rig_leaves(raw):
             parent = copy.deepcopy(raw)

@@ -115,8 +115,8 @@ def test_the_external_mode_server_answers_or_counts_any_request(server_setup, ba
     kp0 = params.get("kp")
     for i, body in enumerate(batch):
         server._on_message(Message(body, 4000 + i % 3, i, -1, time.monotonic_ns()))
-        while not server._queue.empty():
-            server._handle(*server._queue.get_nowait())
+        while (item := server._lanes.get(0.0)) is not None:  # both lanes, as served
+            server._handle(*item)
     after = server.counters()
     assert after["errors"] == before["errors"]  # no internal error, whatever came in
     assert after["requests"] - before["requests"] == len(batch)
