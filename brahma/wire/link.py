@@ -108,6 +108,11 @@ class LinkConfig:
     queue_size: int = 256  # default depth of an Inbox's queue
     simulated: bool = False
     auth: LinkAuth | None = None  # sign and check every protected topic (module docstring)
+    # the listener: a connection has this long to finish Zenoh's handshake, and this many may
+    # wait at once (Zenoh's defaults, 10 s and 100, let 200 idle TCP connections lock new
+    # peers out for 10 s; a loopback handshake takes milliseconds; issue 14)
+    accept_timeout_ms: int = 3000
+    accept_pending: int = 512
 
     def __post_init__(self) -> None:
         if not isinstance(self.node_id, int) or not 0 <= self.node_id < BROADCAST:
@@ -146,6 +151,8 @@ class LinkConfig:
         # return at once instead of waiting (up to 0.5 s, seen intermittently) for the peers'
         # declarations: callers wait explicitly (wait_for_peers / wait_for_subscribers)
         cfg.insert_json5("open/return_conditions/declares", "false")
+        cfg.insert_json5("transport/unicast/accept_timeout", str(int(self.accept_timeout_ms)))
+        cfg.insert_json5("transport/unicast/accept_pending", str(int(self.accept_pending)))
         return cfg
 
 

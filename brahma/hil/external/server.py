@@ -50,7 +50,6 @@ import numpy as np
 from brahma.errors import BrahmaError, ConfigError
 from brahma.hil.external.budget import Budget, LogLimiter
 from brahma.hil.external.defaults import DEFAULT_PORT
-from brahma.hil.external.listener import ListenerConfig
 from brahma.hil.external.protocol import (
     VALUE_REASONS,
     Ack,
@@ -289,7 +288,7 @@ class ExternalModeServer:
         if self._threads:
             raise BrahmaError("the External Mode server is already started")
         if self._link is None:
-            self._link = Link(ListenerConfig(self._node_id, self._rig, self._endpoints))
+            self._link = Link.open(self._node_id, rig=self._rig, listen=self._endpoints)
         self._inbox = self._link.subscribe(REQUEST_TOPIC, callback=self._on_message,
                                            queue_size=1)
         # its own subscriber, so its own Zenoh callback thread: never behind a request flood
