@@ -8,3 +8,4 @@ BASE_RATE_HZ = 1000.0
 CONTROLLER_DIVISOR = 4
 BASE_PERIOD_S = 1.0 / BASE_RATE_HZ
 CONTROLLER_PERIOD_S = CONTROLLER_DIVISOR / BASE_RATE_HZ  # Ts
+DEVICE_SUBSTEP_S = 1e-4  # a simulated device motor's integration sub-step (10 per base tick)

@@ -9,6 +9,7 @@ from brahma.rates import (  # noqa: F401  (the rig's rates are the thesis's)
     BASE_RATE_HZ,
     CONTROLLER_DIVISOR,
     CONTROLLER_PERIOD_S,
+    DEVICE_SUBSTEP_S,
 )
 
 WATCHDOG_PERIODS = 2  # controller periods without a command before 0 V (rig [link])
@@ -22,6 +23,7 @@ STALE_AFTER = 50  # reads (and base periods) without a device sample: a stale st
 ACTIVATE_TIMEOUT_S = 10.0  # a device board's wait for its node's first sample (activate)
 SYNC_TIMEOUT_S = 0.01  # lockstep in real time: a read's wait for the reply to its DAC frame
 OFFLINE_SYNC_TIMEOUT_S = 1.0  # the same in a run as fast as possible (no deadline to keep)
+STATUS_EVERY_S = 2.0  # a running target's status line on stderr this often
 READY_TIMEOUT_S = 60.0  # how long a node may take to come up (READY)
 STOP_GRACE_S = 5.0  # between the steps of a node's stop (its end, SIGINT, SIGTERM, SIGKILL)
 

@@ -13,6 +13,7 @@ import threading
 import time
 from collections.abc import Callable
 
+from brahma.hil.defaults import STATUS_EVERY_S
 from brahma.logs import RunLogWriter
 from brahma.rt.params import ParamServer
 from brahma.rt.taps import TapSet
@@ -87,7 +88,7 @@ class LogPump:
 
     # the background thread of a real-time run
     def start(self, period_s: float = 0.02, status: Callable[[], None] | None = None,
-              status_every_s: float = 2.0, drain: bool = True) -> None:
+              status_every_s: float = STATUS_EVERY_S, drain: bool = True) -> None:
         """Start the thread: drain every `period_s` (unless `drain` is False: then the
         executive drains) and call `status` every `status_every_s` (0: never)."""
         if self._thread is not None:

@@ -26,10 +26,12 @@ from brahma.hil.defaults import (
     BASE_PERIOD_S,
     CONTROLLER_ID,
     DEVICE_MODES,
+    DEVICE_SUBSTEP_S,
     FIRST_COMMAND_S,
     MAX_LAG_S,
     READY_TIMEOUT_S,
     STALE_AFTER,
+    STATUS_EVERY_S,
     STOP_GRACE_S,
     TARGET_ID,
 )
@@ -70,7 +72,7 @@ class TargetPlan(Plan):
     device_mode: str = "free"  # device nodes on their own clock, or "lockstep"
     stale_after: int = STALE_AFTER  # reads and base periods without a device sample: stale
     link_priority: int | None = 50  # SCHED_FIFO of the link's threads with rt (None: normal)
-    status_every_s: float = 2.0  # a status line on stderr this often (0: none)
+    status_every_s: float = STATUS_EVERY_S  # a status line on stderr this often (0: none)
     ready_timeout_s: float = READY_TIMEOUT_S  # for every node to answer
     params: Path | None = None  # parameter values and timed changes (TOML or JSON)
     hand: Path | None = None  # hand parameter file (default: the built-in BRAHMA hand)
@@ -140,7 +142,7 @@ class ChannelPlan(Plan):
     seed: int = 0
     finger: str = "IV"  # as in the hybrid rig
     joint: str = "theta5"  # as in H4
-    substep_s: float = 1e-4
+    substep_s: float = DEVICE_SUBSTEP_S
 
 
 @dataclass(frozen=True)

@@ -47,6 +47,7 @@ from brahma.blocks.servo_node import ServoNode
 from brahma.blocks.sim_boards import SimBoardSet
 from brahma.control.design import GainDesign, design_gain
 from brahma.errors import ConfigError
+from brahma.hil.defaults import STATUS_EVERY_S
 from brahma.hil.logpump import LogPump
 from brahma.hil.rig_blocks import BlockEntry
 from brahma.hil.safety import SafetyBlock, SafetyLimits
@@ -102,7 +103,7 @@ class TargetOptions:
     log_path: Path | None = None
     trace_path: Path | None = None
     trace_steps: int = 10_000
-    status_every_s: float = 2.0
+    status_every_s: float = STATUS_EVERY_S
     tap_capacity: int = 8192
     log_drain_s: float = 0.02
     helper_fifo_priority: int | None = 1

@@ -39,7 +39,7 @@ from dataclasses import replace
 from typing import Any, TextIO
 
 from brahma.errors import BrahmaError, ConfigError
-from brahma.hil.defaults import TARGET_ID
+from brahma.hil.defaults import OFFLINE_SYNC_TIMEOUT_S, SYNC_TIMEOUT_S, TARGET_ID
 from brahma.hil.device_board import COMMAND_TOPIC, DeviceLinkError
 from brahma.hil.external.server import ExternalModeServer, RunControlError
 from brahma.hil.external.target_control import TargetControl
@@ -137,7 +137,8 @@ class RigTarget:
                                       stale_after_s=plan.stale_after * scenario.base_period_s
                                       if plan.device_mode == "free" else 0.0,
                                       activate_timeout_s=plan.ready_timeout_s,
-                                      sync_timeout_s=0.01 if opt.realtime else 1.0)
+                                      sync_timeout_s=SYNC_TIMEOUT_S if opt.realtime
+                                      else OFFLINE_SYNC_TIMEOUT_S)
             self.rc: RemoteController | None = None
             self.lateness = TickLateness(scenario.base_period_s, opt.realtime)  # the hooks
             factory = self._remote_controller if self.remote else None

@@ -43,8 +43,9 @@ from brahma.io.errors import ValueRangeError
 from brahma.model.actuators import Drive
 from brahma.model.params import JOINTS, Actuator, HandModel, load_hand
 from brahma.model.sensors import floor_cells
+from brahma.rates import DEVICE_SUBSTEP_S
 
-DEFAULT_SUBSTEP_S = 1e-4
+DEFAULT_SUBSTEP_S = DEVICE_SUBSTEP_S
 LOADS = ("finger", "inertia")
 
 
