@@ -51,6 +51,14 @@ def rig():
     a.close()
 
 
+def reach(rogue, a, key):
+    """Put a probe until `a` refuses one: the rogue's session has then learnt a's subscriber
+    (before that its puts go nowhere); returns the number of refusals so far."""
+    assert until(lambda: (rogue.put(key, b"probe"), a.refusals.total > 0)[1]), "never reached"
+    time.sleep(0.1)  # the probes still in flight arrive
+    return a.refusals.total
+
+
 def frame(body, node_id=2, seq=0, tick=0):
     return encode(Message(body, node_id, seq, tick, time.monotonic_ns()))
 
@@ -71,14 +79,15 @@ def test_what_a_peer_without_the_key_sends_is_refused_and_reported(rig):
     inbox = a.subscribe("ctl/dac", DacOut)
     key = a.config.key("ctl/dac")
     assert until(lambda: b.wait_for_subscribers("ctl/dac", 0.1))
+    n0 = reach(rogue, a, key)  # the probes are "unauthenticated" refusals
     forged = frame(DacOut((4095, 4095)), node_id=2, seq=10**6, tick=10**9)
     other_key = LinkAuth(bytes(KEY_BYTES), PLAN)
     rogue.put(key, forged)  # unsigned
     rogue.put(key, other_key.sign(key, forged))  # signed with another key
     rogue.put(key, b"short")
-    assert until(lambda: a.refusals.total == 3)
-    assert a.refusals.snapshot()["by_reason"] == {"bad_mac": 2, "unauthenticated": 1}
-    claimed = [(r["reason"], r["claimed_node"], r["topic"]) for r in a.refusals.since(0)]
+    assert until(lambda: a.refusals.total == n0 + 3)
+    assert a.refusals.snapshot()["by_reason"] == {"bad_mac": 2, "unauthenticated": n0 + 1}
+    claimed = [(r["reason"], r["claimed_node"], r["topic"]) for r in a.refusals.since(n0)]
     assert claimed == [("bad_mac", 2, "ctl/dac"), ("bad_mac", 2, "ctl/dac"),
                        ("unauthenticated", None, "ctl/dac")]
     assert inbox.poll() is None and inbox.stats(2) is None  # no reader saw it, no stream moved
@@ -98,13 +107,14 @@ def test_a_captured_frame_replayed_or_altered_is_refused(rig):
         b.publish("ctl/dac", DacOut((k,)), tick=k)
         assert inbox.wait(DEADLINE_S) is not None
     assert until(lambda: len(captured) == 3)
+    n0 = reach(rogue, a, key)
     rogue.put(key, captured[0])  # replayed as it was
     altered = bytearray(captured[2])
     altered[20] ^= 0x01  # the sequence number, tag kept
     rogue.put(key, bytes(altered))
     rogue.put(a.config.key("ctl/other"), captured[2])  # on another topic
     a.subscribe("ctl/other", DacOut)
-    assert until(lambda: a.refusals.total >= 2)
+    assert until(lambda: a.refusals.total >= n0 + 2)
     time.sleep(0.2)
     reasons = a.refusals.snapshot()["by_reason"]
     assert reasons.get("replay") == 1 and reasons.get("bad_mac", 0) >= 1, reasons
@@ -132,9 +142,10 @@ def test_a_signed_sender_outside_the_plan_is_refused(rig):
 def test_external_mode_topics_are_left_to_external_mode(rig):
     a, _, rogue = rig
     inbox = a.subscribe("ext/request", External)
-    time.sleep(0.2)
-    rogue.put(a.config.key("ext/request"), frame(External(1, b"x"), node_id=77))
-    assert (m := inbox.wait(DEADLINE_S)) is not None and m.node_id == 77  # its token decides
+    key = a.config.key("ext/request")
+    # put until one arrives (the rogue learns the subscriber first): none is refused
+    assert until(lambda: (rogue.put(key, frame(External(1, b"x"), node_id=77)),
+                          inbox.poll())[1] is not None)
     assert a.refusals.total == 0
 
 
