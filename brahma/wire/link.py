@@ -172,8 +172,10 @@ class Inbox:
 
     def __init__(self, topic: str, kind: type[Body] | None, queue_size: int, max_bytes: int,
                  callback: Callable[[Message], None] | None, clock: Clock,
-                 auth: tuple[LinkAuth, str, Refusals] | None = None) -> None:
+                 auth: tuple[LinkAuth, str, Refusals] | None = None,
+                 dedupe: bool = True) -> None:
         self.topic = topic
+        self._dedupe = dedupe  # False: a message is delivered even if its seq is not new
         self._auth = auth  # (the run's auth, the Zenoh key, where refusals are reported)
         self.kind = kind
         self._queue: deque[Message] = deque(maxlen=queue_size)
@@ -222,7 +224,7 @@ class Inbox:
             with self._lock:
                 stats = self._streams.setdefault(msg.node_id, LinkStats())
         arrival = stats.record(msg.seq, msg.stamp_ns, recv_ns)
-        if not arrival.deliver:
+        if not arrival.deliver and (self._dedupe or auth is not None):
             if auth is not None:
                 self._refuse("replay", msg.node_id, f"seq {msg.seq} from node {msg.node_id} "
                              f"is not above its newest ({stats.last_seq})")
@@ -459,22 +461,27 @@ class Link:
     # --- subscribing
     def subscribe(self, topic: str, kind: type[Body] | None = None, *,
                   callback: Callable[[Message], None] | None = None,
-                  queue_size: int | None = None, polled: bool = False) -> Inbox:
+                  queue_size: int | None = None, polled: bool = False,
+                  dedupe: bool = True) -> Inbox:
         """An Inbox for `topic`. With `kind`, messages of other kinds are counted and dropped.
         `callback(msg)` runs in Zenoh's thread after the message is queued: it must not block.
-        `polled`: no thread; the reader takes the messages in (`Inbox`), no callback."""
+        `polled`: no thread; the reader takes the messages in (`Inbox`), no callback.
+        `dedupe` False (an unauthenticated topic whose reader checks each message itself, e.g.
+        External Mode's requests): duplicates and old sequence numbers are counted but still
+        delivered, so a forger claiming a sender's id with a higher seq cannot silence it."""
         if polled and callback is not None:
             raise ConfigError(f"topic {topic!r}: a polled inbox has no callback (no thread "
                               "runs it)")
         return self._subscribe(_topic(topic), kind, queue_size or self.config.queue_size,
-                               callback, polled)
+                               callback, polled, dedupe)
 
     def _subscribe(self, topic: str, kind: type[Body] | None, queue_size: int,
-                   callback: Callable[[Message], None] | None, polled: bool = False) -> Inbox:
+                   callback: Callable[[Message], None] | None, polled: bool = False,
+                   dedupe: bool = True) -> Inbox:
         auth = self.config.auth
         inbox = Inbox(topic, kind, queue_size, self.config.max_message_bytes, callback,
                       self._clock, None if auth is None or not auth.protects(topic)
-                      else (auth, self.config.key(topic), self.refusals))
+                      else (auth, self.config.key(topic), self.refusals), dedupe)
         with self._lock:
             self._check_open()
             handler = zenoh.handlers.RingChannel(queue_size) if polled else inbox._on_sample

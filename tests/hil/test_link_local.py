@@ -147,6 +147,22 @@ def test_late_messages_are_queued_but_do_not_replace_the_latest(pair):
     assert inbox.latest().value.seq == 3
 
 
+def test_an_inbox_without_dedupe_delivers_what_a_forged_high_seq_would_silence(pair):
+    """A forger claims node 2's id with a far higher seq: on a deduplicating inbox node 2's
+    own next messages then look old and are dropped; without dedupe they still arrive."""
+    a, b = pair
+    plain, open_ = a.subscribe("ext/x", DacOut), a.subscribe("ext/x", DacOut, dedupe=False)
+    assert b.wait_for_subscribers("ext/x", DEADLINE_S)
+    forged = encode(Message(DacOut((9,)), 2, 10**9, 0, time.monotonic_ns() + 10**12))
+    b.publish_raw("ext/x", forged)
+    for seq in (0, 1):  # node 2's real ones, older in seq and in stamp than the forgery
+        b.publish_raw("ext/x", raw(DacOut((seq,)), seq))
+    got = collect(open_, 3)
+    assert [m.seq for m in got] == [10**9, 0, 1]
+    assert open_.stats(2).snapshot()["stale"] + open_.stats(2).snapshot()["duplicates"] == 2
+    assert [m.seq for m in collect(plain, 3, timeout_s=1.0)] == [10**9]  # silenced
+
+
 def test_malformed_and_wrong_kind_messages_are_counted_not_raised(pair):
     a, b = pair
     inbox = a.subscribe("dac", DacOut)

@@ -289,11 +289,13 @@ class ExternalModeServer:
             raise BrahmaError("the External Mode server is already started")
         if self._link is None:
             self._link = Link.open(self._node_id, rig=self._rig, listen=self._endpoints)
+        # no dedupe: a request claiming another client's id with a higher seq must not make
+        # that client's own requests look old (each request is checked on its own)
         self._inbox = self._link.subscribe(REQUEST_TOPIC, callback=self._on_message,
-                                           queue_size=1)
+                                           queue_size=1, dedupe=False)
         # its own subscriber, so its own Zenoh callback thread: never behind a request flood
         self._estop_inbox = self._link.subscribe(ESTOP_TOPIC, callback=self._on_estop,
-                                                 queue_size=1)
+                                                 queue_size=1, dedupe=False)
         self._threads = [NamedThread(target=self._serve, name="ext:requests", daemon=True),
                          NamedThread(target=self._stream_loop, name="ext:stream",
                                           daemon=True)]
