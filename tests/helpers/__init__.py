@@ -11,3 +11,15 @@ def helpers_env(**extra: str) -> dict[str, str]:
     this process's, with the tests folder first on PYTHONPATH."""
     path = os.pathsep.join(p for p in (str(TESTS_DIR), os.environ.get("PYTHONPATH", "")) if p)
     return dict(os.environ, PYTHONPATH=path, **extra)
+
+
+def wait_until(condition, timeout_s: float, period_s: float = 0.005) -> bool:
+    """Poll `condition()` until it holds (True) or `timeout_s` passes (False)."""
+    import time
+
+    t_end = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > t_end:
+            return False
+        time.sleep(period_s)
+    return True

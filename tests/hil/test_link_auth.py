@@ -12,6 +12,7 @@ import time
 
 import pytest
 import zenoh
+from helpers import wait_until
 
 from brahma.errors import ConfigError
 from brahma.wire.auth import KEY_BYTES, TAG_BYTES, LinkAuth, read_key, write_key
@@ -24,12 +25,7 @@ PLAN = frozenset({1, 2})
 
 
 def until(condition, timeout_s=DEADLINE_S):
-    t_end = time.monotonic() + timeout_s
-    while not condition():
-        if time.monotonic() > t_end:
-            return False
-        time.sleep(0.005)
-    return True
+    return wait_until(condition, timeout_s)
 
 
 @pytest.fixture

@@ -5,6 +5,7 @@ import json
 import time
 
 import pytest
+from helpers import wait_until
 
 from brahma.errors import ConfigError
 from brahma.wire.link import Link, LinkConfig, LinkError, free_local_port
@@ -40,12 +41,7 @@ def collect(inbox, n, timeout_s=DEADLINE_S):
 
 
 def until(condition, timeout_s=DEADLINE_S):
-    t_end = time.monotonic() + timeout_s
-    while not condition():
-        if time.monotonic() > t_end:
-            return False
-        time.sleep(0.005)
-    return True
+    return wait_until(condition, timeout_s)
 
 
 def raw(body, seq, node_id=2, tick=None):

@@ -6,6 +6,7 @@ import sys
 import time
 from pathlib import Path
 
+from helpers import wait_until
 from helpers.device_process import DeviceNodeProcess
 
 from brahma.wire.faults import FaultyLink
@@ -62,9 +63,4 @@ class DeviceProcess(DeviceNodeProcess):
 
 def wait_for(condition, timeout_s=DEADLINE_S, period_s=0.005):
     """Poll until `condition()` holds; False after the timeout."""
-    deadline = time.monotonic() + timeout_s
-    while not condition():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(period_s)
-    return True
+    return wait_until(condition, timeout_s, period_s)
